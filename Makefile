@@ -1,0 +1,37 @@
+# The two commands of the README: `make demo` and `make test`.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+DATA ?= ../shared/data
+OUT ?= out
+
+.PHONY: setup demo test lint eval clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt requirements-sim.txt setup.py
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.txt
+	# Simulator for the bundled scenes only (not a node dependency): --no-deps skips its GUI packages.
+	$(PY) -m pip install --quiet --no-deps -r requirements-sim.txt
+	$(PY) -m pip install --quiet --no-deps -e .
+	touch $(STAMP)
+
+demo: setup
+	$(PY) -m stgnit_ros.tools.demo --data-root $(DATA) --out $(OUT)/demo
+
+test: setup
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest -q test
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check . || true
+
+eval: setup
+	$(VENV)/bin/stgnit-eval --data-root $(DATA) --out $(OUT)/eval
+
+clean:
+	rm -rf build install log $(OUT)

@@ -1,0 +1,38 @@
+"""ament_python package stgnit_ros (also installable with pip into a virtual environment)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "stgnit_ros"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={"stgnit_ros.weights": ["*.pt", "*.json", "*.jsonl"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="stgnit_ros developers",
+    maintainer_email="dev@stgnit-ros.invalid",
+    description="STGN-IT pedestrian trajectory prediction node for ROS 2 Jazzy",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "stgnit-train = stgnit_ros.tools.train:main",
+            "stgnit-eval = stgnit_ros.tools.evaluate:main",
+            "stgnit-demo = stgnit_ros.tools.demo:main",
+            "stgnit-replay = stgnit_ros.bags.replay:main",
+            "stgnit-convert = stgnit_ros.bags.convert:main",
+            "stgnit-bench = stgnit_ros.tools.bench:main",
+            "predictor = stgnit_ros.ros.node:main",
+        ],
+    },
+)

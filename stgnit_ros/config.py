@@ -1,0 +1,119 @@
+"""Configuration: one dataclass per concern, the paper's values as defaults.
+
+The ROS parameters (``config/predictor.yaml``) and the training config files
+(``config/train.yaml``) map onto these one to one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+#: One grid step in seconds (2.5 Hz).
+STEP_S = 0.4
+#: History steps (3.2 s).
+T_OBS = 8
+#: Future steps (4.8 s).
+T_PRED = 12
+#: A track is predicted when observed at t0 and at this many of the T_OBS steps.
+MIN_OBSERVED = 3
+
+
+@dataclass
+class ModelConfig:
+    """Sizes of the STGN-IT network (paper values)."""
+
+    t_obs: int = T_OBS
+    t_pred: int = T_PRED
+    n_en: int = 9  # embedding size of features and codes
+    n_de: int = 7  # output size of the time-extrapolator CNN
+    gru_hidden: int = 64  # GRU_vf / GRU_af hidden size
+    bigru_hidden: int = 64  # decoder Bi-GRU hidden size
+    mlp_hidden: int = 64  # decoder MLP width (3 layers)
+    stgcn_kernel: int = 7  # temporal kernel of the ST-GCN
+    tecn_kernel: int = 3  # kernel of the time-extrapolator CNN
+    tecn_layers: int = 3
+    num_modes: int = 3
+    use_codes: bool = True  # ablation "without observation codes" sets False
+    #: Our addition: the decoder also sees GRU_vf's last hidden state (see core/model.py).
+    decoder_skip: bool = True
+    #: Pairs farther apart than this (metres, at every common step) get no edge.
+    #: None = fully connected as in the paper.
+    edge_radius: float | None = None
+
+
+@dataclass
+class OrderingConfig:
+    """DBSCAN node ordering.
+
+    The paper gives "ad=1, fd=1" without defining them. Our reading (see
+    docs/design-choices.md): DBSCAN runs on ``[x, y, fd*dx, fd*dy]`` of each node
+    at its last observed step (dx, dy: displacement per step, metres) with
+    ``eps = ad`` metres and ``min_samples = 1``: people within about 1 m who also
+    move alike end up in one cluster, and so next to each other in the matrices.
+    """
+
+    enabled: bool = True
+    ad: float = 1.0
+    fd: float = 1.0
+
+
+@dataclass
+class ObstacleConfig:
+    """Static obstacle nodes from an occupancy grid (second pass)."""
+
+    enabled: bool = True
+    od: float = 0.8  # cells within this distance of a first-pass point become nodes
+    max_nodes: int = 48  # cap, nearest first, so cost stays bounded
+    cell_size: float = 0.4  # occupied cells are pooled to this size first
+    occupied_threshold: int = 65  # OccupancyGrid value at/above which a cell is occupied
+
+
+@dataclass
+class TrainConfig:
+    """Training recipe (paper: lr 0.001, batch 16, 200 epochs)."""
+
+    lr: float = 1e-3
+    lr_min_ratio: float = 0.05  # cosine decay to this share of lr over `epochs`
+    batch_size: int = 16
+    epochs: int = 200
+    max_minutes: float = 30.0  # wall-clock budget; the best validation checkpoint is kept
+    max_steps_per_epoch: int | None = None
+    seed: int = 0
+    threads: int = 2
+    device: str = "cpu"
+    augment_rotate: bool = True
+    augment_flip: bool = True
+    augment_gap_prob: float = 0.1  # extra random history gaps (teach the model gaps)
+    mode: str = "p"  # training condition: "p" (pad) or "f" (filtration)
+    grad_clip: float = 5.0
+    val_every: int = 1
+
+
+@dataclass
+class StgnitConfig:
+    """Everything a trained model needs to run: stored next to its weights."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    ordering: OrderingConfig = field(default_factory=OrderingConfig)
+    obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> StgnitConfig:
+        return cls(
+            model=build_dataclass(ModelConfig, data.get("model", {})),
+            ordering=build_dataclass(OrderingConfig, data.get("ordering", {})),
+            obstacles=build_dataclass(ObstacleConfig, data.get("obstacles", {})),
+        )
+
+
+def build_dataclass(cls: type, values: dict[str, Any]) -> Any:
+    """Build dataclass ``cls`` from ``values``, rejecting unknown keys."""
+    names = {f.name for f in fields(cls)}
+    unknown = set(values) - names
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} keys: {sorted(unknown)}")
+    return cls(**values)

@@ -1,0 +1,237 @@
+"""Spatio-temporal graph: node/edge features, observation codes, batching.
+
+Node feature at step t: ``[x, y, dx, dy]`` (positions relative to the scene
+origin; an unobserved node has position 0 and velocity 0, and so has the
+velocity of the step after it). Edge feature: ``V_i - V_j``, zeroed where the
+edge code says a part is unobserved.
+
+Observation codes (the paper's two tables), one 4-vector per node and step:
+
+====================  ==============
+node state at t       code ``No``
+====================  ==============
+observed now+before   ``[1, 1, 1, 1]``
+observed now only     ``[1, 1, 0, 0]``
+not observed now      ``[0, 0, 0, 0]``
+====================  ==============
+
+An edge's code ``Eo`` is the element-wise product of its two nodes' codes:
+``[1,1,1,1]`` when both were observed now and before, ``[1,1,0,0]`` when both
+are observed now but one of them not before, else 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from stgnit_ros.core.history import zero_filled_velocities
+
+
+class ObservationCodes:
+    """The paper's observation codes for nodes (``No``) and edges (``Eo``)."""
+
+    NOW_AND_BEFORE = np.array([1.0, 1.0, 1.0, 1.0], dtype=np.float32)
+    NOW_ONLY = np.array([1.0, 1.0, 0.0, 0.0], dtype=np.float32)
+    NOT_NOW = np.zeros(4, dtype=np.float32)
+
+    @staticmethod
+    def nodes(observed: np.ndarray) -> np.ndarray:
+        """Node codes ``[T, N, 4]`` from the observed mask ``[T, N]``.
+
+        The first step has no "before": an observed node there is "now only".
+        """
+        obs = observed.astype(bool)
+        before = np.zeros_like(obs)
+        before[1:] = obs[:-1]
+        codes = np.zeros(obs.shape + (4,), dtype=np.float32)
+        codes[obs] = ObservationCodes.NOW_ONLY
+        codes[obs & before] = ObservationCodes.NOW_AND_BEFORE
+        return codes
+
+    @staticmethod
+    def edges(codes_i: torch.Tensor, codes_j: torch.Tensor) -> torch.Tensor:
+        """Edge codes ``[..., 4]``: element-wise product of the two nodes' codes.
+
+        Broadcasts: ``edges(no.unsqueeze(-2), no.unsqueeze(-3))`` gives the dense
+        ``[..., N, N, 4]`` matrix.
+        """
+        return codes_i * codes_j
+
+
+def edge_features(features_i: torch.Tensor, features_j: torch.Tensor, edge_codes: torch.Tensor) -> torch.Tensor:
+    """Edge features ``[..., 4]``: ``V_i - V_j`` masked by the edge code (broadcasts)."""
+    return (features_i - features_j) * edge_codes
+
+
+@dataclass
+class SceneGraph:
+    """One scene ready for the network (numpy, nodes in model order).
+
+    Attributes:
+        features: ``[T, N, 4]`` node features ``[x, y, dx, dy]`` relative to ``origin``.
+        codes: ``[T, N, 4]`` node observation codes.
+        is_obstacle: ``[N]`` bool, static obstacle nodes.
+        predict: ``[N]`` bool, nodes to predict (met the condition).
+        last_position: ``[N, 2]`` position at t0 relative to ``origin`` (0 where unobserved).
+        origin: ``[2]`` world position subtracted from every coordinate.
+        future: ``[T_pred, N, 2]`` relative ground truth (NaN where unknown) or None.
+    """
+
+    features: np.ndarray
+    codes: np.ndarray
+    is_obstacle: np.ndarray
+    predict: np.ndarray
+    last_position: np.ndarray
+    origin: np.ndarray
+    future: np.ndarray | None = None
+
+    @property
+    def num_nodes(self) -> int:
+        return self.features.shape[1]
+
+
+def scene_origin(history: np.ndarray) -> np.ndarray:
+    """``[2]`` origin of a scene: mean t0 position of those observed at t0.
+
+    Falls back to the mean of all observed positions, then to 0.
+    """
+    last = history[-1]
+    ok = np.isfinite(last).all(axis=-1)
+    if ok.any():
+        return last[ok].mean(axis=0)
+    flat = history.reshape(-1, 2)
+    ok = np.isfinite(flat).all(axis=-1)
+    return flat[ok].mean(axis=0) if ok.any() else np.zeros(2)
+
+
+def build_scene(
+    history: np.ndarray,
+    predict: np.ndarray,
+    obstacles: np.ndarray | None = None,
+    future: np.ndarray | None = None,
+    origin: np.ndarray | None = None,
+) -> SceneGraph:
+    """Assemble a :class:`SceneGraph` (nodes in the given order).
+
+    Args:
+        history: ``[T, N, 2]`` world positions, NaN = unobserved.
+        predict: ``[N]`` bool, which pedestrians to predict.
+        obstacles: ``[M, 2]`` world positions of static obstacle nodes, appended
+            after the pedestrians (observed at every step, velocity 0).
+        future: ``[T_pred, N, 2]`` world ground truth (NaN allowed).
+        origin: ``[2]``; default :func:`scene_origin`.
+    """
+    history = np.asarray(history, dtype=np.float64)
+    t_len = history.shape[0]
+    if origin is None:
+        origin = scene_origin(history)
+    rel = history - origin
+    if obstacles is not None and len(obstacles):
+        obst = np.broadcast_to((np.asarray(obstacles, dtype=np.float64) - origin)[None], (t_len, len(obstacles), 2))
+        rel = np.concatenate([rel, obst], axis=1)
+        n_obs = len(obstacles)
+    else:
+        n_obs = 0
+    pos, vel, obs = zero_filled_velocities(rel)
+    features = np.concatenate([pos, vel], axis=-1).astype(np.float32)
+    codes = ObservationCodes.nodes(obs)
+    n_ped = history.shape[1]
+    is_obstacle = np.zeros(n_ped + n_obs, dtype=bool)
+    is_obstacle[n_ped:] = True
+    pred = np.zeros(n_ped + n_obs, dtype=bool)
+    pred[:n_ped] = predict
+    fut = None
+    if future is not None:
+        fut = np.full((future.shape[0], n_ped + n_obs, 2), np.nan, dtype=np.float32)
+        fut[:, :n_ped] = future - origin
+    return SceneGraph(
+        features=features,
+        codes=codes,
+        is_obstacle=is_obstacle,
+        predict=pred,
+        last_position=pos[-1].astype(np.float32),
+        origin=np.asarray(origin, dtype=np.float64),
+        future=fut,
+    )
+
+
+def permute_scene(scene: SceneGraph, order: np.ndarray) -> SceneGraph:
+    """Reorder the nodes of ``scene`` so that new node ``k`` is old node ``order[k]``."""
+    return SceneGraph(
+        features=scene.features[:, order],
+        codes=scene.codes[:, order],
+        is_obstacle=scene.is_obstacle[order],
+        predict=scene.predict[order],
+        last_position=scene.last_position[order],
+        origin=scene.origin,
+        future=None if scene.future is None else scene.future[:, order],
+    )
+
+
+@dataclass
+class GraphBatch:
+    """Scenes padded to a common node count (torch).
+
+    Attributes:
+        features: ``[B, T, N, 4]``; codes: ``[B, T, N, 4]``.
+        node_mask: ``[B, N]`` bool, real nodes (False = padding).
+        is_obstacle: ``[B, N]`` bool; predict: ``[B, N]`` bool.
+        last_position: ``[B, N, 2]``.
+        future: ``[B, T_pred, N, 2]`` (0 where unknown) and future_mask ``[B, N]``
+            (complete ground truth and predicted), or None.
+    """
+
+    features: torch.Tensor
+    codes: torch.Tensor
+    node_mask: torch.Tensor
+    is_obstacle: torch.Tensor
+    predict: torch.Tensor
+    last_position: torch.Tensor
+    future: torch.Tensor | None = None
+    future_mask: torch.Tensor | None = None
+
+    def to(self, device: torch.device | str) -> GraphBatch:
+        return GraphBatch(**{k: (None if v is None else v.to(device)) for k, v in self.__dict__.items()})
+
+
+def collate(scenes: list[SceneGraph]) -> GraphBatch:
+    """Pad scenes to the largest node count and stack them into a :class:`GraphBatch`."""
+    b = len(scenes)
+    t_len = scenes[0].features.shape[0]
+    n_max = max(s.num_nodes for s in scenes)
+    feats = np.zeros((b, t_len, n_max, 4), dtype=np.float32)
+    codes = np.zeros((b, t_len, n_max, 4), dtype=np.float32)
+    node_mask = np.zeros((b, n_max), dtype=bool)
+    is_obst = np.zeros((b, n_max), dtype=bool)
+    predict = np.zeros((b, n_max), dtype=bool)
+    last = np.zeros((b, n_max, 2), dtype=np.float32)
+    has_future = all(s.future is not None for s in scenes)
+    if has_future:
+        t_pred = scenes[0].future.shape[0]
+        fut = np.zeros((b, t_pred, n_max, 2), dtype=np.float32)
+        fut_mask = np.zeros((b, n_max), dtype=bool)
+    for i, s in enumerate(scenes):
+        n = s.num_nodes
+        feats[i, :, :n] = s.features
+        codes[i, :, :n] = s.codes
+        node_mask[i, :n] = True
+        is_obst[i, :n] = s.is_obstacle
+        predict[i, :n] = s.predict
+        last[i, :n] = s.last_position
+        if has_future:
+            complete = np.isfinite(s.future).all(axis=(0, 2))
+            fut[i, :, :n] = np.nan_to_num(s.future)
+            fut_mask[i, :n] = complete & s.predict
+    return GraphBatch(
+        features=torch.from_numpy(feats),
+        codes=torch.from_numpy(codes),
+        node_mask=torch.from_numpy(node_mask),
+        is_obstacle=torch.from_numpy(is_obst),
+        predict=torch.from_numpy(predict),
+        last_position=torch.from_numpy(last),
+        future=torch.from_numpy(fut) if has_future else None,
+        future_mask=torch.from_numpy(fut_mask) if has_future else None,
+    )

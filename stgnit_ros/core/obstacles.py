@@ -1,0 +1,122 @@
+"""Occupancy grids and static obstacle nodes.
+
+An :class:`OccupancyMap` holds an occupancy grid as an array plus resolution and
+origin (the world position of the corner of cell ``[0, 0]``, as in
+``nav_msgs/OccupancyGrid``; rows go along +y, columns along +x). It is converted
+once per new grid into pooled obstacle points; :class:`ObstacleNodes` then picks,
+per prediction, the points within ``od`` of any first-pass predicted point,
+nearest first, capped at ``max_nodes``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from stgnit_ros.config import ObstacleConfig
+
+
+@dataclass
+class OccupancyMap:
+    """A 2D occupancy grid.
+
+    Attributes:
+        occupied: ``[H, W]`` bool, True = obstacle (row r, column c).
+        resolution: metres per cell (> 0).
+        origin: ``[2]`` world x, y of the outer corner of cell ``[0, 0]``.
+        frame_id: the frame the grid is expressed in.
+    """
+
+    occupied: np.ndarray
+    resolution: float
+    origin: np.ndarray
+    frame_id: str = ""
+
+    def __post_init__(self) -> None:
+        self.occupied = np.asarray(self.occupied, dtype=bool)
+        if self.occupied.ndim != 2:
+            raise ValueError(f"occupied must be 2-D, got shape {self.occupied.shape}")
+        if not np.isfinite(self.resolution) or self.resolution <= 0:
+            raise ValueError(f"resolution must be > 0, got {self.resolution}")
+        self.origin = np.asarray(self.origin, dtype=np.float64).reshape(2)
+        if not np.isfinite(self.origin).all():
+            raise ValueError(f"origin must be finite, got {self.origin}")
+
+    @classmethod
+    def from_values(
+        cls,
+        values: np.ndarray,
+        resolution: float,
+        origin: np.ndarray,
+        occupied_threshold: int = 65,
+        frame_id: str = "",
+    ) -> OccupancyMap:
+        """From OccupancyGrid-style values ``[H, W]`` (-1 unknown = free, 0..100)."""
+        values = np.asarray(values)
+        return cls(values >= occupied_threshold, resolution, origin, frame_id)
+
+    def cell_centres(self) -> np.ndarray:
+        """``[M, 2]`` world centres of the occupied cells."""
+        rows, cols = np.nonzero(self.occupied)
+        return self.origin + (np.stack([cols, rows], axis=1) + 0.5) * self.resolution
+
+    def contains_occupied(self, points: np.ndarray) -> np.ndarray:
+        """``[...]`` bool: which world points ``[..., 2]`` fall inside occupied cells."""
+        points = np.asarray(points, dtype=np.float64)
+        idx = np.floor((points - self.origin) / self.resolution)
+        ok = np.isfinite(idx).all(axis=-1)
+        idx = np.where(ok[..., None], idx, -1).astype(np.int64)
+        col, row = idx[..., 0], idx[..., 1]
+        h, w = self.occupied.shape
+        inside = ok & (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        out = np.zeros(points.shape[:-1], dtype=bool)
+        out[inside] = self.occupied[row[inside], col[inside]]
+        return out
+
+
+def pooled_obstacle_points(grid: OccupancyMap, cell_size: float) -> np.ndarray:
+    """``[M, 2]`` centroids of occupied cells pooled into ``cell_size`` squares."""
+    centres = grid.cell_centres()
+    if len(centres) == 0 or cell_size <= grid.resolution:
+        return centres
+    keys = np.floor((centres - grid.origin) / cell_size).astype(np.int64)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    sums = np.zeros((len(counts), 2))
+    np.add.at(sums, inverse, centres)
+    return sums / counts[:, None]
+
+
+class ObstacleNodes:
+    """Selects static obstacle nodes near predicted paths from one grid.
+
+    The grid is converted once (pooling); :meth:`select` is cheap.
+    """
+
+    def __init__(self, grid: OccupancyMap, config: ObstacleConfig | None = None) -> None:
+        self.config = config or ObstacleConfig()
+        self.grid = grid
+        self.points = pooled_obstacle_points(grid, self.config.cell_size)
+
+    def select(self, path_points: np.ndarray) -> np.ndarray:
+        """``[M, 2]`` obstacle points within ``od`` of any of ``path_points`` ``[P, 2]``.
+
+        Nearest first (by distance to the closest path point), at most
+        ``max_nodes``; ties broken by position so the result is deterministic.
+        """
+        pts = np.asarray(path_points, dtype=np.float64).reshape(-1, 2)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if len(self.points) == 0 or len(pts) == 0 or self.config.max_nodes <= 0:
+            return np.zeros((0, 2))
+        lo = pts.min(axis=0) - self.config.od
+        hi = pts.max(axis=0) + self.config.od
+        cand = np.nonzero(((self.points >= lo) & (self.points <= hi)).all(axis=1))[0]
+        if len(cand) == 0:
+            return np.zeros((0, 2))
+        dist, _ = cKDTree(pts).query(self.points[cand], distance_upper_bound=self.config.od)
+        near = dist <= self.config.od
+        cand, dist = cand[near], dist[near]
+        order = np.lexsort((self.points[cand, 1], self.points[cand, 0], dist))
+        return self.points[cand[order[: self.config.max_nodes]]]

@@ -1,0 +1,318 @@
+"""``stgnit-eval``: the paper's Table 1 and ablations on ETH/UCY, per the protocol.
+
+Example::
+
+    stgnit-eval --data-root ../shared/data --out out/eval
+
+Writes ``OUT/results.md``, ``OUT/results.json`` and one PNG per scene
+(``OUT/<scene>.png``), and prints the Markdown. Uses the shipped weights
+(``stgnit_ros/weights``) unless ``--weights DIR`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from stgnit_ros.core.baselines import cvm, cvm_fan, fit_fan_angle
+from stgnit_ros.core.history import complete_condition
+from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
+from stgnit_ros.core.obstacles import ObstacleNodes
+from stgnit_ros.core.predictor import Prediction, TwoPassPredictor
+from stgnit_ros.data.eth_ucy import CONDITIONS, SCENES, Window, default_data_root, load_split, load_test_recordings, windows
+from stgnit_ros.weights import weights_dir
+
+MODELS = ("stgnit", "cvm", "cvm3", "stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu")
+ABLATION_CONDITIONS = ("f", "p")
+LABELS = {
+    "stgnit": "STGN-IT",
+    "cvm": "CVM",
+    "cvm3": "CVM-3",
+    "stgnit_wo_obs": "STGN-IT w/o obstacle nodes",
+    "stgnit_wo_code": "STGN-IT w/o observation codes",
+    "stgnit_wo_clu": "STGN-IT w/o clustering",
+}
+
+
+@dataclass
+class SceneTally:
+    """Per (model, condition) error tallies and obstacle shares of one scene."""
+
+    errors: dict[str, dict[str, ErrorTally]] = field(default_factory=dict)
+    k1: dict[str, dict[str, ErrorTally]] = field(default_factory=dict)
+    inside: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+
+    def tally(self, model: str, cond: str, table: str = "errors") -> ErrorTally:
+        return getattr(self, table).setdefault(model, {}).setdefault(cond, ErrorTally())
+
+    def add_inside(self, model: str, cond: str, hits: int, total: int) -> None:
+        acc = self.inside.setdefault(model, {}).setdefault(cond, [0, 0])
+        acc[0] += hits
+        acc[1] += total
+
+
+def model_path(weights: Path, model: str, scene: str) -> Path:
+    """Checkpoint file of ``model`` (stgnit, stgnit_wo_code, stgnit_wo_clu) for a test scene."""
+    return weights / f"{model}_{scene}.pt"
+
+
+def _score(tally: SceneTally, model: str, cond: str, w: Window, paths: np.ndarray, k1: bool = True) -> None:
+    m = w.scored
+    ade, fde = min_ade_fde(paths[:, :, m], w.future[:, m])
+    incomplete = ~complete_condition(w.history[:, m])
+    tally.tally(model, cond).add(ade, fde, incomplete)
+    if k1:
+        a1, f1 = min_ade_fde(paths[:, :, m], w.future[:, m], k=1)
+        tally.tally(model, cond, "k1").add(a1, f1)
+    if w.grid is not None:
+        pts = paths[:, :, m].reshape(-1, 2)
+        tally.add_inside(model, cond, int(w.grid.contains_occupied(pts).sum()), len(pts))
+
+
+def _gt_inside(tally: SceneTally, cond: str, w: Window) -> None:
+    if w.grid is not None:
+        pts = w.future[:, w.scored].reshape(-1, 2)
+        tally.add_inside("ground_truth", cond, int(w.grid.contains_occupied(pts).sum()), len(pts))
+
+
+def _stgnit_predictions(predictor: TwoPassPredictor, ws: list[Window], use_obstacles: bool) -> list[Prediction]:
+    cache: dict[int, ObstacleNodes] = {}
+    nodes = []
+    for w in ws:
+        if w.grid is None or not use_obstacles:
+            nodes.append(None)
+            continue
+        if id(w.grid) not in cache:
+            cache[id(w.grid)] = ObstacleNodes(w.grid, predictor.config.obstacles)
+        nodes.append(cache[id(w.grid)])
+    return predictor.predict_many([w.history for w in ws], nodes, [w.predict for w in ws], use_obstacles=use_obstacles)
+
+
+def evaluate_scene(
+    scene: str,
+    data_root: Path,
+    weights: Path,
+    max_windows: int | None,
+    progress: bool,
+) -> tuple[SceneTally, dict[str, Any]]:
+    """Evaluate every model available for ``scene`` under every condition."""
+    tally = SceneTally()
+    recs = load_test_recordings(data_root, scene)
+    train_ws = [w for r in load_split(data_root, scene, "train") for w in windows(r, "p")]
+    angle = fit_fan_angle([w.history for w in train_ws], [w.future for w in train_ws], [w.scored for w in train_ws])
+    predictors: dict[str, TwoPassPredictor] = {}
+    for model in ("stgnit", "stgnit_wo_code", "stgnit_wo_clu"):
+        path = model_path(weights, model, scene)
+        if path.exists():
+            predictors[model] = TwoPassPredictor.load(path)
+    figure_case: dict[str, Any] = {"score": -1}
+    for cond in CONDITIONS:
+        ws = [w for r in recs for w in windows(r, cond)]
+        if max_windows is not None:
+            ws = ws[:max_windows]
+        desc = f"{scene} {cond}"
+        for w in tqdm(ws, desc=f"{desc} baselines", disable=not progress, leave=False):
+            _score(tally, "cvm", cond, w, cvm(w.history))
+            _score(tally, "cvm3", cond, w, cvm_fan(w.history, angle))
+            _gt_inside(tally, cond, w)
+        for model, predictor in predictors.items():
+            if model != "stgnit" and cond not in ABLATION_CONDITIONS:
+                continue
+            if progress:
+                print(f"  {desc}: {model} on {len(ws)} windows", flush=True)
+            preds = _stgnit_predictions(predictor, ws, use_obstacles=True)
+            for w, pr in zip(ws, preds):
+                _score(tally, model, cond, w, pr.paths, k1=False)
+                if model == "stgnit" and cond in ABLATION_CONDITIONS:
+                    _score(tally, "stgnit_wo_obs", cond, w, pr.first_pass, k1=False)
+                if model == "stgnit" and cond == "p-c":
+                    score = int((w.scored & ~complete_condition(w.history)).sum()) * 10 + len(pr.obstacles)
+                    if score > figure_case["score"]:
+                        figure_case = {"score": score, "window": w, "prediction": pr}
+    return tally, {"cvm3_angle_deg": float(np.rad2deg(angle)), "figure": figure_case}
+
+
+def plot_case(path: Path, scene: str, case: dict[str, Any]) -> None:
+    """Sample predictions: history with gaps marked, ground truth, the 3 candidates, obstacles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    w: Window = case["window"]
+    pr: Prediction = case["prediction"]
+    fig, ax = plt.subplots(figsize=(8, 8))
+    pts = np.concatenate([w.history.reshape(-1, 2), w.future.reshape(-1, 2)])
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    lo, hi = pts.min(axis=0) - 1.5, pts.max(axis=0) + 1.5
+    if w.grid is not None:
+        cells = w.grid.cell_centres()
+        near = ((cells >= lo) & (cells <= hi)).all(axis=1)
+        ax.scatter(*cells[near].T, s=4, c="0.3", marker="s", label="occupied cells")
+    if len(pr.obstacles):
+        ax.scatter(*pr.obstacles.T, s=40, facecolors="none", edgecolors="orange", label="obstacle nodes (pass 2)")
+    colors = ["tab:blue", "tab:purple", "tab:cyan"]
+    first = True
+    for i in range(w.history.shape[1]):
+        h = w.history[:, i]
+        obs = np.isfinite(h).all(axis=1)
+        ax.plot(*h[obs].T, "-o", c="k", ms=3, lw=1, label="history" if first else None)
+        gaps = np.nonzero(~obs)[0]
+        if len(gaps) and obs.sum() >= 2:
+            steps = np.nonzero(obs)[0]
+            gx = np.interp(gaps, steps, h[obs, 0])
+            gy = np.interp(gaps, steps, h[obs, 1])
+            ax.scatter(gx, gy, marker="x", c="red", s=30, label="gap (unobserved step)" if first else None)
+        if w.scored[i]:
+            ax.plot(*w.future[:, i].T, "--", c="tab:green", lw=1.5, label="ground truth" if first else None)
+            for k in range(pr.paths.shape[0]):
+                ax.plot(*pr.paths[k, :, i].T, "-", c=colors[k % 3], lw=1.2, alpha=0.9, label=f"mode {k}" if first else None)
+            first = False
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_title(f"{scene} ({w.recording}, window {w.start}, condition p-c)")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _fmt(cell: dict[str, Any] | None) -> str:
+    if not cell or cell.get("n", 0) == 0:
+        return "n/a"
+    return f"{cell['ade']:.2f}/{cell['fde']:.2f} ({cell['n']})"
+
+
+def build_results(tallies: dict[str, SceneTally]) -> dict[str, Any]:
+    """The ``results.json`` structure, with scene ``avg`` = plain mean of five scenes."""
+    res: dict[str, Any] = {"models": {}, "k1": {}, "inside_obstacles": {}, "incomplete": {}}
+    for model in MODELS:
+        for cond in CONDITIONS:
+            per: dict[str, Any] = {}
+            for scene, t in tallies.items():
+                tl = t.errors.get(model, {}).get(cond)
+                if tl is not None and tl.n:
+                    per[scene] = {"ade": tl.ade, "fde": tl.fde, "n": tl.n}
+                    if model == "stgnit":
+                        res["incomplete"].setdefault(cond, {})[scene] = tl.n_incomplete
+            if per and all(s in per for s in SCENES) and len(tallies) == len(SCENES):
+                per["avg"] = {
+                    "ade": float(np.mean([per[s]["ade"] for s in SCENES])),
+                    "fde": float(np.mean([per[s]["fde"] for s in SCENES])),
+                    "n": int(sum(per[s]["n"] for s in SCENES)),
+                }
+            if per:
+                res["models"].setdefault(model, {})[cond] = per
+    for model in ("cvm", "cvm3"):
+        for cond in CONDITIONS:
+            for scene, t in tallies.items():
+                tl = t.k1.get(model, {}).get(cond)
+                if tl is not None and tl.n:
+                    res["k1"].setdefault(model, {}).setdefault(cond, {})[scene] = {"ade": tl.ade, "fde": tl.fde, "n": tl.n}
+    for scene, t in tallies.items():
+        for model, conds in t.inside.items():
+            for cond, (hits, total) in conds.items():
+                if total:
+                    res["inside_obstacles"].setdefault(scene, {}).setdefault(model, {})[cond] = hits / total
+    return res
+
+
+def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
+    """Markdown tables: Table 1, ablations, obstacle shares, goals."""
+    scenes = [s for s in [*SCENES, "avg"] if any(s in res["models"].get(m, {}).get(c, {}) for m in MODELS for c in CONDITIONS)]
+    lines = ["# STGN-IT on ETH/UCY (leave-one-scene-out)", ""]
+    lines.append(
+        "minADE_3/minFDE_3 in metres (pedestrians scored); avg = plain mean of the five scenes. "
+        "Conditions per `shared/protocol.md`: `f` complete histories, `p` observed at t0 and 3+ of 8 steps, "
+        "`p-c` as `p` after the hash removal of 10 % of observations. One STGN-IT model per test scene, "
+        "trained in pad mode, serves all three conditions."
+    )
+    lines += ["", "## Table 1", "", "| scene | model | f | p | p-c |", "|---|---|---|---|---|"]
+    for scene in scenes:
+        for model in ("stgnit", "cvm", "cvm3"):
+            cells = [_fmt(res["models"].get(model, {}).get(c, {}).get(scene)) for c in CONDITIONS]
+            lines.append(f"| {scene} | {LABELS[model]} | " + " | ".join(cells) + " |")
+    inc = res.get("incomplete", {})
+    if inc:
+        lines += ["", "Scored pedestrians with an incomplete history (STGN-IT rows):", ""]
+        lines += ["| condition | " + " | ".join(s for s in SCENES if any(s in inc.get(c, {}) for c in CONDITIONS)) + " |"]
+        present = [s for s in SCENES if any(s in inc.get(c, {}) for c in CONDITIONS)]
+        lines += ["|---|" + "---|" * len(present)]
+        for c in CONDITIONS:
+            lines.append(f"| {c} | " + " | ".join(str(inc.get(c, {}).get(s, "n/a")) for s in present) + " |")
+    lines += [
+        "",
+        "K = 1 (first mode) for the baselines that rank their modes (CVM-3's first mode is CVM); "
+        "STGN-IT's modes are unranked (best-of-K training), so it has no K = 1 figure.",
+        "",
+    ]
+    lines += ["| scene | model | f | p | p-c |", "|---|---|---|---|---|"]
+    for scene in [s for s in SCENES if s in scenes]:
+        for model in ("cvm", "cvm3"):
+            cells = [_fmt(res["k1"].get(model, {}).get(c, {}).get(scene)) for c in CONDITIONS]
+            lines.append(f"| {scene} | {LABELS[model]} K=1 | " + " | ".join(cells) + " |")
+    lines += ["", "## Ablations (minADE_3/minFDE_3)", "", "| scene | model | f | p |", "|---|---|---|---|"]
+    for scene in scenes:
+        for model in ("stgnit", "stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu"):
+            cells = [_fmt(res["models"].get(model, {}).get(c, {}).get(scene)) for c in ABLATION_CONDITIONS]
+            if any(c != "n/a" for c in cells):
+                lines.append(f"| {scene} | {LABELS[model]} | " + " | ".join(cells) + " |")
+    lines += ["", "## Predicted points inside occupied cells (all K modes, scored pedestrians)", ""]
+    lines += ["Only eth and hotel have obstacle maps; univ, zara1, zara2 are evaluated with no known obstacles.", ""]
+    lines += ["| scene | condition | ground truth | STGN-IT | w/o obstacle nodes | CVM | CVM-3 |", "|---|---|---|---|---|---|---|"]
+    for scene, models in res["inside_obstacles"].items():
+        for c in CONDITIONS:
+            vals = [models.get(m, {}).get(c) for m in ("ground_truth", "stgnit", "stgnit_wo_obs", "cvm", "cvm3")]
+            lines.append(f"| {scene} | {c} | " + " | ".join("n/a" if v is None else f"{100 * v:.2f} %" for v in vals) + " |")
+    lines += ["", "## Run", ""]
+    for key, value in meta.items():
+        lines.append(f"- {key}: {value}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data-root", type=Path, default=default_data_root())
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--weights", type=Path, default=None, help="folder of <model>_<scene>.pt (default: shipped weights)")
+    parser.add_argument("--scenes", nargs="+", choices=list(SCENES), default=list(SCENES))
+    parser.add_argument("--max-windows", type=int, default=None, help="evaluate only the first N windows per scene and condition")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    if not (args.data_root / "eth_ucy").exists():
+        parser.error(f"no ETH/UCY data under {args.data_root} (expected {args.data_root}/eth_ucy)")
+    torch.set_num_threads(args.threads)
+    weights = args.weights or weights_dir()
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    tallies: dict[str, SceneTally] = {}
+    meta: dict[str, Any] = {"weights": str(weights), "data_root": str(args.data_root)}
+    for scene in args.scenes:
+        if not args.quiet:
+            print(f"scene {scene}", flush=True)
+        tally, info = evaluate_scene(scene, args.data_root, weights, args.max_windows, not args.quiet)
+        tallies[scene] = tally
+        meta[f"cvm3_angle_deg[{scene}]"] = f"{info['cvm3_angle_deg']:.0f} (fitted on the scene's training split)"
+        if info["figure"]["score"] >= 0:
+            plot_case(args.out / f"{scene}.png", scene, info["figure"])
+    meta["seconds"] = f"{time.time() - t0:.0f}"
+    meta["max_windows"] = args.max_windows
+    res = build_results(tallies)
+    (args.out / "results.json").write_text(json.dumps(res, indent=2))
+    md = render_markdown(res, meta)
+    (args.out / "results.md").write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
