@@ -37,8 +37,7 @@ def dbscan_order(
     positions = np.asarray(positions, dtype=np.float64)
     if not config.enabled:
         return np.lexsort((positions[:, 1], positions[:, 0]))
-    feats = np.concatenate([positions, config.fd * np.asarray(velocities, dtype=np.float64)], axis=1)
-    labels = DBSCAN(eps=config.ad, min_samples=1).fit_predict(feats)
+    labels = cluster_labels(positions, velocities, config)
     # Canonical cluster order: by cluster centroid x, then y.
     n_clusters = labels.max() + 1
     counts = np.bincount(labels, minlength=n_clusters).astype(float)
@@ -47,6 +46,12 @@ def dbscan_order(
     cluster_rank = np.empty(n_clusters, dtype=np.int64)
     cluster_rank[np.lexsort((cy, cx))] = np.arange(n_clusters)
     return np.lexsort((positions[:, 1], positions[:, 0], cluster_rank[labels]))
+
+
+def cluster_labels(positions: np.ndarray, velocities: np.ndarray, config: OrderingConfig) -> np.ndarray:
+    """``[N]`` DBSCAN labels on ``[x, y, fd*dx, fd*dy]`` with ``eps = ad``, ``min_samples = 1``."""
+    feats = np.concatenate([np.asarray(positions, dtype=np.float64), config.fd * np.asarray(velocities, dtype=np.float64)], axis=1)
+    return DBSCAN(eps=config.ad, min_samples=1).fit_predict(feats)
 
 
 def inverse_permutation(order: np.ndarray) -> np.ndarray:

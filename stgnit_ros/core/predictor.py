@@ -43,6 +43,11 @@ def prepare_scene(
     return permute_scene(scene, order), order
 
 
+def save_checkpoint(path: Path | str, model: STGNIT, config: StgnitConfig, meta: dict | None = None) -> None:
+    """Write a checkpoint that :meth:`TwoPassPredictor.load` reads."""
+    torch.save({"config": config.to_dict(), "state_dict": model.state_dict(), "meta": meta or {}}, Path(path))
+
+
 @dataclass
 class Prediction:
     """Output of one scene.

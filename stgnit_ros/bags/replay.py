@@ -1,0 +1,277 @@
+"""``stgnit-replay BAG``: run a bag through the predictor node's own callbacks, in bag time.
+
+No DDS and no wall clock: messages are handed to
+:class:`~stgnit_ros.ros.node.PredictorCallbacks` in log-time order and the
+timer is simulated at ``rate_hz`` in bag time, so a replay is deterministic and
+runs as fast as the CPU allows. The first tick is placed ``tick_delay_s`` after
+the first ``/tracks`` message, so the step grid ends at the tracker's stamps
+when it runs at 2.5 Hz. Ticks run after every message logged at or before
+their time.
+
+What the node published goes to ``--out`` (an ``.mcap`` file or a bag
+directory). When the bag has ``/tracks_gt`` (same format as ``/tracks``), the
+published predictions are scored per ``../shared/protocol.md``: a prediction is
+scored only if all 12 future steps of its track are in ``/tracks_gt``;
+minADE_K / minFDE_K with K = min(3, num_modes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stgnit_ros.bags.io import MAP_TOPIC, TRACKS_GT_TOPIC, TRACKS_TOPIC, Bag, read_bag, write_messages
+from stgnit_ros.config import T_PRED
+from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
+from stgnit_ros.core.obstacles import OccupancyMap
+from stgnit_ros.core.service import LogFn, PredictionService, ServiceConfig, StepGrid, TickResult
+from stgnit_ros.ros.messages import track_update_from_markers
+from stgnit_ros.ros.node import DIAGNOSTICS_PERIOD_S, NODE_NAME, PredictorCallbacks
+
+PATHS_TOPIC = "/predicted_paths"
+POINTS_TOPIC = "/predicted_points"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+#: minADE_K / minFDE_K are reported for this K (or fewer if fewer modes are published).
+SCORE_K = 3
+
+
+@dataclass
+class ReplayResult:
+    """What a replay did: every tick's result, the scores, what was published."""
+
+    ticks: list[TickResult]
+    tally: ErrorTally
+    k: int
+    grid: OccupancyMap | None
+    ground_truth: GroundTruth | None
+    published: list[tuple[str, int, Any]] = field(default_factory=list)
+    dropped: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def predictions(self) -> int:
+        return sum(len(t.ids) for t in self.ticks)
+
+    @property
+    def predictions_incomplete(self) -> int:
+        return sum(int(t.incomplete.sum()) for t in self.ticks)
+
+    def figures(self) -> dict[str, float | int]:
+        """The ``--json`` figures."""
+        return {"ade": self.tally.ade, "fde": self.tally.fde, "n": self.tally.n, "n_incomplete": self.tally.n_incomplete, "k": self.k}
+
+
+class GroundTruth:
+    """``/tracks_gt`` on the step grid: ``positions [S, G, 2]`` for steps ``first .. first + S - 1``."""
+
+    def __init__(self, bag: Bag, grid: StepGrid, topic: str = TRACKS_GT_TOPIC) -> None:
+        keys: dict[tuple[str, int], int] = {}
+        cols, steps, points = [], [], []
+        for m in bag.on(topic):
+            update = track_update_from_markers(m.message)
+            stamps = np.where(update.stamps_ns == 0, m.log_time_ns, update.stamps_ns)
+            cols += [keys.setdefault(k, len(keys)) for k in update.keys]
+            steps.append(grid.index(stamps))
+            points.append(update.positions)
+        self.columns = keys
+        if not cols:
+            self.first, self.positions = 0, np.full((0, 0, 2), np.nan)
+            return
+        step = np.concatenate(steps)
+        self.first = int(step.min())
+        self.positions = np.full((int(step.max()) - self.first + 1, len(keys), 2), np.nan)
+        self.positions[step - self.first, np.asarray(cols)] = np.concatenate(points)  # later stamps overwrite
+
+    def future(self, keys: list[tuple[str, int]], t0_step: int) -> np.ndarray:
+        """``[T_PRED, P, 2]`` ground truth after ``t0_step`` (NaN where missing)."""
+        out = np.full((T_PRED, len(keys), 2), np.nan)
+        cols = np.array([self.columns.get(k, -1) for k in keys], dtype=np.int64)
+        rows = np.arange(t0_step + 1, t0_step + 1 + T_PRED) - self.first
+        ok_rows = (rows >= 0) & (rows < len(self.positions))
+        ok_cols = cols >= 0
+        if ok_rows.any() and ok_cols.any():
+            out[np.ix_(ok_rows, ok_cols)] = self.positions[np.ix_(rows[ok_rows], cols[ok_cols])]
+        return out
+
+
+def score(ticks: list[TickResult], truth: GroundTruth, k: int) -> ErrorTally:
+    """minADE_k / minFDE_k of every prediction whose 12 future steps are all in the ground truth."""
+    tally = ErrorTally()
+    for t in ticks:
+        if len(t.ids) == 0:
+            continue
+        future = truth.future(t.keys, t.step)
+        complete = np.isfinite(future).all(axis=(0, 2))
+        if complete.any():
+            ade, fde = min_ade_fde(t.paths[:, :, complete], future[:, complete], k=k)
+            tally.add(ade, fde, t.incomplete[complete])
+    return tally
+
+
+def replay(
+    bag_path: Path | str,
+    config: ServiceConfig,
+    out: Path | str | None = None,
+    log: LogFn | None = None,
+    tracks_topic: str = TRACKS_TOPIC,
+    map_topic: str = MAP_TOPIC,
+) -> ReplayResult:
+    """Replay ``bag_path`` through the node's callbacks; write the published messages to ``out``."""
+    bag = read_bag(bag_path)
+    tracks = bag.on(tracks_topic)
+    if not tracks:
+        raise ValueError(f"{bag_path} has no {tracks_topic} messages (topics: {sorted(bag.topics)})")
+    service = PredictionService.from_config(config, log=log)
+    callbacks = PredictorCallbacks(service, NODE_NAME)
+    period = config.period_ns
+    next_tick = tracks[0].log_time_ns + round(config.tick_delay_s * 1e9)
+    service.align(next_tick)
+    next_diag = tracks[0].log_time_ns
+    published: list[tuple[str, int, Any]] = []
+    ticks: list[TickResult] = []
+
+    def run_timers(until_ns: int) -> None:
+        nonlocal next_tick, next_diag
+        while min(next_tick, next_diag) <= until_ns:
+            if next_tick <= next_diag:
+                out_msgs = callbacks.on_tick(next_tick)
+                if out_msgs is not None:
+                    ticks.append(out_msgs[0])
+                    published.extend([(PATHS_TOPIC, next_tick, out_msgs[1]), (POINTS_TOPIC, next_tick, out_msgs[2])])
+                next_tick += period
+            else:
+                published.append((DIAGNOSTICS_TOPIC, next_diag, callbacks.on_diagnostics(next_diag)))
+                next_diag += round(DIAGNOSTICS_PERIOD_S * 1e9)
+
+    for m in bag.messages:
+        run_timers(m.log_time_ns - 1)  # ticks strictly before this message; a message at a tick's time comes first
+        if m.topic == tracks_topic:
+            callbacks.on_tracks(m.message, m.log_time_ns)
+        elif m.topic == map_topic:
+            callbacks.on_map(m.message, m.log_time_ns)
+    run_timers(bag.messages[-1].log_time_ns)
+    if out is not None:
+        write_messages(out, published, {"source": f"stgnit-replay {Path(bag_path).name}"})
+    k = min(SCORE_K, config.num_modes)
+    truth = GroundTruth(bag, service.grid) if bag.on(TRACKS_GT_TOPIC) else None
+    tally = score(ticks, truth, k) if truth is not None else ErrorTally()
+    return ReplayResult(ticks, tally, k, service.map, truth, published, dict(service.dropped))
+
+
+def summary(result: ReplayResult, bag_name: str) -> str:
+    """A few lines for the terminal."""
+    with_obstacles = sum(1 for t in result.ticks if len(t.obstacles))
+    map_text = "no map" if result.grid is None else f"map {result.grid.occupied.shape[1]}x{result.grid.occupied.shape[0]} cells"
+    lines = [
+        f"replayed {bag_name}: {len(result.ticks)} ticks, {result.predictions} predictions "
+        f"({result.predictions_incomplete} with incomplete histories); {map_text}, obstacle nodes used at {with_obstacles} ticks",
+    ]
+    if result.ground_truth is not None:
+        t = result.tally
+        lines.append(
+            f"minADE_{result.k} = {t.ade:.3f} m, minFDE_{result.k} = {t.fde:.3f} m over {t.n} predictions with complete ground truth "
+            f"({t.n_incomplete} of them with incomplete histories)"
+        )
+    else:
+        lines.append("no /tracks_gt in the bag: not scored")
+    if result.dropped:
+        lines.append(f"dropped input: {result.dropped}")
+    return "\n".join(lines)
+
+
+def draw_png(result: ReplayResult, path: Path | str, title: str = "") -> None:
+    """The scene at the tick with the most predictions: histories (gaps dashed), predictions, truth, obstacles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tick = max(result.ticks, key=lambda t: (len(t.ids), -t.step), default=None)
+    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
+    if result.grid is not None:
+        g = result.grid
+        h, w = g.occupied.shape
+        extent = (g.origin[0], g.origin[0] + w * g.resolution, g.origin[1], g.origin[1] + h * g.resolution)
+        ax.imshow(np.where(g.occupied, 0.25, 1.0), cmap="gray", vmin=0, vmax=1, origin="lower", extent=extent, interpolation="nearest")
+    if tick is not None:
+        _draw_tick(ax, tick, result.ground_truth)
+        ax.set_title(title or f"t = {tick.stamp_ns / 1e9:.1f} s: {len(tick.ids)} predicted of {len(tick.scene_ids)} tracks")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _draw_tick(ax: Any, tick: TickResult, truth: GroundTruth | None) -> None:
+    hist = tick.history
+    labelled: set[str] = set()
+
+    def label(name: str) -> str | None:
+        if name in labelled:
+            return None
+        labelled.add(name)
+        return name
+
+    for s in range(hist.shape[1]):
+        obs = np.flatnonzero(np.isfinite(hist[:, s]).all(axis=1))
+        pts = hist[obs, s]
+        colour = "tab:blue" if tick.predicted[s] else "tab:gray"
+        for a, b, gap in zip(pts[:-1], pts[1:], np.diff(obs) > 1):
+            ax.plot([a[0], b[0]], [a[1], b[1]], ls="--" if gap else "-", color=colour, lw=1.2,
+                    label=label("history gap" if gap else "history"))
+        ax.plot(pts[:, 0], pts[:, 1], "o", ms=3, color=colour, label=label("observed" if tick.predicted[s] else "waiting (condition)"))
+    for k in range(tick.paths.shape[0]):
+        for p in range(tick.paths.shape[2]):
+            xy = np.concatenate([hist[-1:, tick.predicted][:, p], tick.paths[k, :, p]])
+            ax.plot(xy[:, 0], xy[:, 1], color="tab:orange", alpha=0.6**k, lw=1.5, label=label(f"prediction mode {k}"))
+    if truth is not None and len(tick.ids):
+        fut = truth.future(tick.keys, tick.step)
+        for p in range(fut.shape[1]):
+            ax.plot(fut[:, p, 0], fut[:, p, 1], ":", color="tab:green", lw=1.2, label=label("ground truth"))
+    if len(tick.obstacles):
+        ax.plot(tick.obstacles[:, 0], tick.obstacles[:, 1], "s", ms=4, mfc="none", color="tab:red", label="obstacle nodes")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="stgnit-replay", description=__doc__.split("\n\n")[0])
+    parser.add_argument("bag", type=Path, help="rosbag2 MCAP bag (directory or .mcap file)")
+    parser.add_argument("--out", type=Path, help="write what the node published here (.mcap file or bag directory)")
+    parser.add_argument("--json", type=Path, help='write {"ade", "fde", "n", "n_incomplete", "k"} here')
+    parser.add_argument("--png", type=Path, help="draw the busiest tick: histories, gaps, predictions, obstacles")
+    parser.add_argument("--params-file", type=Path, help="node parameters (config/predictor.yaml format)")
+    parser.add_argument("--model-path", help="checkpoint (overrides the params file)")
+    parser.add_argument("--device", help="torch device (overrides the params file)")
+    parser.add_argument("--tracks-topic", default=TRACKS_TOPIC)
+    parser.add_argument("--map-topic", default=MAP_TOPIC)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[%(levelname)s] %(message)s")
+    try:
+        config = ServiceConfig.from_params_file(args.params_file) if args.params_file else ServiceConfig()
+        overrides = {"model_path": args.model_path, "device": args.device}
+        config = replace(config, **{k: v for k, v in overrides.items() if v is not None})
+        result = replay(args.bag, config, args.out, tracks_topic=args.tracks_topic, map_topic=args.map_topic)
+    except (ValueError, FileNotFoundError, FileExistsError, RuntimeError) as exc:
+        print(f"stgnit-replay: {exc}", file=sys.stderr)
+        return 1
+    print(summary(result, args.bag.name))
+    if args.json:
+        args.json.write_text(json.dumps(result.figures()) + "\n")
+    if args.png:
+        draw_png(result, args.png)
+        print(f"wrote {args.png}")
+    if args.out:
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

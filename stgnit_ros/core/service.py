@@ -1,0 +1,651 @@
+"""The predictor node's live state, ROS-free: track buffers, the map, the predictor.
+
+:class:`PredictionService` is what the rclpy node (``ros/node.py``) and the bag
+replay (``bags/replay.py``) both drive: ``ingest_tracks`` with the observations
+of one tracker message, ``ingest_map`` with a grid, and ``tick(now)`` once per
+timer period, which returns the predictions of that step.
+
+Time grid. Steps are ``STEP_S`` (0.4 s) long and aligned to the timer: a tick at
+time ``tau`` predicts the step that ends at ``tau - tick_delay_s`` (detections
+that arrive up to ``tick_delay_s`` late still count at t0). Step ``k`` covers
+``(end(k) - 0.4 s, end(k)]``; a track is observed at a step if a detection
+stamped inside it arrived (the latest stamp wins). The grid is anchored at the
+first tick and re-anchored (buffered observations re-binned from their stamps)
+whenever a tick falls off the grid, which happens once after a sim-time clock
+starts. A clock that goes backwards clears everything.
+
+Every observation or message that is not used is counted by reason
+(:attr:`PredictionService.dropped` for bad input, :attr:`PredictionService.skipped`
+for input that is legitimately ignored, such as label markers) and, for bad
+input, warned about at most once per ``WARN_THROTTLE_S`` per reason.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stgnit_ros.config import STEP_S, T_OBS, ObstacleConfig
+from stgnit_ros.core.history import complete_condition, observed_mask
+from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
+from stgnit_ros.core.predictor import TwoPassPredictor
+
+#: A bad-input warning of one reason is logged at most this often (seconds of the service clock).
+WARN_THROTTLE_S = 10.0
+#: Ring length of the per-track buffers, in steps: the 8 history steps plus room for
+#: observations stamped after the last tick (they belong to later steps).
+RING_STEPS = T_OBS + 8
+#: Largest accepted track id (ids must fit an int32 marker id and a uint32 point field).
+MAX_TRACK_ID = 2**31 - 1
+#: Namespace selector meaning "every namespace".
+ALL_NAMESPACES = "*"
+#: Latency samples kept for the p50/p99 figures.
+LATENCY_WINDOW = 200
+#: A tick within this much of a step boundary counts as on the grid.
+GRID_TOLERANCE_NS = 1_000_000
+
+_EMPTY = np.iinfo(np.int64).min
+
+TrackKey = tuple[str, int]
+LogFn = Callable[[int, str], None]
+
+
+def _param(default: Any, description: str, lo: float | None = None, hi: float | None = None) -> Any:
+    """A dataclass field that carries its ROS parameter description and range."""
+    meta = {"description": description, "range": None if lo is None else (lo, hi)}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class ServiceConfig:
+    """Settings of the predictor node; one field per ROS parameter (``config/predictor.yaml``)."""
+
+    rate_hz: float = _param(2.5, "prediction rate; 2.5 / rate_hz must be a whole number of 0.4 s steps (2.5, 1.25, 0.833...)", 0.1, 2.5)
+    model_path: str = _param("", "checkpoint to load; empty = the shipped weights stgnit_ros/weights/stgnit_all.pt")
+    device: str = _param("cpu", "torch device, e.g. cpu or cuda")
+    num_modes: int = _param(3, "predicted modes published per track (at most the model's modes)", 1, 20)
+    obstacle_distance: float = _param(0.8, "occupied cells within this distance (m) of a first-pass path become obstacle nodes", 0.0, 10.0)
+    max_obstacle_nodes: int = _param(48, "cap on obstacle nodes per prediction, nearest first", 0, 1000)
+    use_obstacles: bool = _param(True, "run the second pass with obstacle nodes from the map")
+    use_clustering: bool = _param(True, "order nodes by DBSCAN clusters (as trained); false = input order")
+    occupied_threshold: int = _param(65, "OccupancyGrid values at or above this are obstacles; -1 (unknown) is free", 1, 100)
+    stale_timeout_s: float = _param(3.2, "tracks unseen this long (s) are forgotten", 0.4, 60.0)
+    max_tracks: int = _param(500, "tracks held at most; beyond it the longest-unseen are forgotten", 1, 100000)
+    track_namespaces: list[str] = _param([ALL_NAMESPACES], "marker namespaces that carry pedestrians; '*' = all")
+    torch_threads: int = _param(1, "torch CPU threads", 1, 64)
+    tick_delay_s: float = _param(0.1, "each tick predicts the step that ended this long (s) before it, so late detections count", 0.0, 0.4)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            bounds = f.metadata.get("range")
+            value = getattr(self, f.name)
+            if bounds is not None and not (bounds[0] <= value <= bounds[1]):
+                raise ValueError(f"{f.name} = {value} is outside [{bounds[0]}, {bounds[1]}]")
+        steps = round(1.0 / (self.rate_hz * STEP_S))
+        if abs(steps * STEP_S * self.rate_hz - 1.0) > 1e-6:
+            raise ValueError(f"rate_hz = {self.rate_hz}: the period must be a whole number of {STEP_S} s steps (2.5, 1.25, 0.8333, ...)")
+        if not self.track_namespaces:
+            raise ValueError(f"track_namespaces is empty: use ['{ALL_NAMESPACES}'] for all namespaces")
+
+    @property
+    def period_ns(self) -> int:
+        """Timer period in nanoseconds (a whole number of steps)."""
+        return round(1.0 / (self.rate_hz * STEP_S)) * step_ns()
+
+    @property
+    def all_namespaces(self) -> bool:
+        return ALL_NAMESPACES in self.track_namespaces
+
+    def resolved_model_path(self) -> Path:
+        """``model_path``, or the shipped default when empty."""
+        from stgnit_ros.weights import default_model_path
+
+        return Path(self.model_path) if self.model_path else default_model_path()
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> ServiceConfig:
+        """From a ``ros__parameters`` mapping (unknown keys are an error; ``use_sim_time`` is ROS's own)."""
+        names = {f.name for f in fields(cls)}
+        values = {k: v for k, v in values.items() if k != "use_sim_time"}
+        unknown = set(values) - names
+        if unknown:
+            raise ValueError(f"unknown parameters: {sorted(unknown)}")
+        return cls(**values)
+
+    @classmethod
+    def from_params_file(cls, path: Path | str, node_name: str = "stgnit_predictor") -> ServiceConfig:
+        """From a ROS params file: the ``ros__parameters`` of the section for ``node_name``
+        (``node_name``, ``/node_name``, ``/**/node_name`` or ``/**``)."""
+        import yaml
+
+        data = yaml.safe_load(Path(path).read_text()) or {}
+        for key in (node_name, f"/{node_name}", f"/**/{node_name}", "/**"):
+            if key in data:
+                return cls.from_dict(dict(data[key].get("ros__parameters") or {}))
+        raise ValueError(f"{path}: no section for {node_name} (or /**) with ros__parameters")
+
+
+def step_ns() -> int:
+    """One grid step in nanoseconds."""
+    return round(STEP_S * 1e9)
+
+
+class BadMessage(ValueError):
+    """An input message that cannot be used; ``reason`` is its counter name."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(detail)
+        self.reason = reason
+
+
+@dataclass
+class TrackUpdate:
+    """What one tracker message says, as arrays (``N`` observations).
+
+    Attributes:
+        keys: ``[N]`` track keys ``(namespace, id)``.
+        positions: ``[N, 2]`` positions in metres in ``frame_ids``.
+        stamps_ns: ``[N]`` int64 detection stamps; 0 = unstamped (the receive time is used).
+        frame_ids: ``[N]`` frame of each observation.
+        ended: keys of tracks that ended (DELETE) and were not observed again in the message.
+        clear: forget every track not in ``keys`` (DELETEALL).
+        dropped: bad parts of the message by reason (counted, warned about).
+        skipped: parts that are legitimately not pedestrians (counted only).
+    """
+
+    keys: list[TrackKey]
+    positions: np.ndarray
+    stamps_ns: np.ndarray
+    frame_ids: list[str]
+    ended: list[TrackKey] = field(default_factory=list)
+    clear: bool = False
+    dropped: Counter = field(default_factory=Counter)
+    skipped: Counter = field(default_factory=Counter)
+
+    @classmethod
+    def observations(cls, ids: np.ndarray, positions: np.ndarray, stamp_ns: int, frame_id: str, namespace: str = "") -> TrackUpdate:
+        """All tracks observed at one stamp: ``ids [N]``, ``positions [N, 2]``."""
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        return cls(
+            keys=[(namespace, int(i)) for i in ids],
+            positions=np.asarray(positions, dtype=np.float64).reshape(len(ids), 2),
+            stamps_ns=np.full(len(ids), int(stamp_ns), dtype=np.int64),
+            frame_ids=[frame_id] * len(ids),
+        )
+
+
+class StepGrid:
+    """The 0.4 s step grid: step ``k`` covers ``(end(k) - step, end(k)]``."""
+
+    def __init__(self, offset_ns: int = 0, length_ns: int | None = None) -> None:
+        self.length_ns = length_ns or step_ns()
+        self.offset_ns = int(offset_ns) % self.length_ns
+
+    def index(self, stamps_ns: np.ndarray | int) -> np.ndarray:
+        """Step index of each stamp (int64, same shape)."""
+        return -((self.offset_ns - np.asarray(stamps_ns, dtype=np.int64)) // self.length_ns)
+
+    def end(self, k: int) -> int:
+        """End time (ns) of step ``k``."""
+        return self.offset_ns + int(k) * self.length_ns
+
+    def on_grid(self, t_ns: int) -> bool:
+        r = (int(t_ns) - self.offset_ns) % self.length_ns
+        return min(r, self.length_ns - r) <= GRID_TOLERANCE_NS
+
+
+class TrackBuffers:
+    """Per-track ring buffers of the latest observation per step, fixed capacity.
+
+    Slot ``s`` holds one track; ring position ``k % RING_STEPS`` holds its
+    observation of step ``k`` (``steps[s, r] == k``), with the detection stamp, so
+    observations can be re-binned when the grid moves.
+
+    Attributes:
+        positions: ``[C, R, 2]``; steps, stamps: ``[C, R]`` int64 (``steps`` is
+            ``_EMPTY`` where nothing is held).
+        last_stamp: ``[C]`` latest accepted stamp per slot.
+        ids: ``[C]`` track id; ns_index: ``[C]`` index into ``namespaces``.
+        in_use: ``[C]`` bool.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.positions = np.full((capacity, RING_STEPS, 2), np.nan)
+        self.steps = np.full((capacity, RING_STEPS), _EMPTY, dtype=np.int64)
+        self.stamps = np.zeros((capacity, RING_STEPS), dtype=np.int64)
+        self.last_stamp = np.full(capacity, _EMPTY, dtype=np.int64)
+        self.ids = np.zeros(capacity, dtype=np.int64)
+        self.ns_index = np.zeros(capacity, dtype=np.int64)
+        self.in_use = np.zeros(capacity, dtype=bool)
+        self.namespaces: list[str] = []
+        self._ns_lookup: dict[str, int] = {}
+        self._slot_of: dict[TrackKey, int] = {}
+
+    def __len__(self) -> int:
+        return len(self._slot_of)
+
+    def key(self, slot: int) -> TrackKey:
+        return (self.namespaces[self.ns_index[slot]], int(self.ids[slot]))
+
+    def find(self, keys: list[TrackKey]) -> np.ndarray:
+        """``[N]`` slot of each key, -1 where not held."""
+        return np.array([self._slot_of.get(k, -1) for k in keys], dtype=np.int64)
+
+    def create(self, keys: list[TrackKey]) -> np.ndarray:
+        """New slots for ``keys`` (not held, distinct, at most the free capacity)."""
+        free = np.flatnonzero(~self.in_use)[: len(keys)]
+        for slot, key in zip(free, keys):
+            ns = self._ns_lookup.setdefault(key[0], len(self._ns_lookup))
+            if ns == len(self.namespaces):
+                self.namespaces.append(key[0])
+            self._slot_of[key] = int(slot)
+            self.ns_index[slot] = ns
+            self.ids[slot] = key[1]
+        self.in_use[free] = True
+        return free
+
+    def release(self, slots: np.ndarray) -> None:
+        slots = np.asarray(slots, dtype=np.int64)
+        for slot in slots:
+            del self._slot_of[self.key(slot)]
+        self.in_use[slots] = False
+        self.positions[slots] = np.nan
+        self.steps[slots] = _EMPTY
+        self.last_stamp[slots] = _EMPTY
+
+    def clear(self) -> None:
+        self.release(np.flatnonzero(self.in_use))
+
+    def observe(self, slots: np.ndarray, steps: np.ndarray, stamps: np.ndarray, positions: np.ndarray) -> None:
+        """Store observations (distinct ``slots [N]``, stamps not older than the slot's last)."""
+        ring = steps % RING_STEPS
+        self.positions[slots, ring] = positions
+        self.steps[slots, ring] = steps
+        self.stamps[slots, ring] = stamps
+        self.last_stamp[slots] = np.maximum(self.last_stamp[slots], stamps)
+
+    def history(self, slots: np.ndarray, t0_step: int) -> np.ndarray:
+        """``[T_OBS, N, 2]`` history of ``slots`` for the window ending at step ``t0_step`` (NaN gaps)."""
+        wanted = np.arange(t0_step - T_OBS + 1, t0_step + 1)
+        ring = wanted % RING_STEPS
+        held = self.steps[slots][:, ring] == wanted[None, :]  # [N, T]
+        hist = np.where(held[..., None], self.positions[slots][:, ring], np.nan)
+        return hist.transpose(1, 0, 2)
+
+    def rebin(self, grid: StepGrid) -> None:
+        """Move every held observation to its step on ``grid`` (latest stamp wins a step)."""
+        slot, ring = np.nonzero(self.steps != _EMPTY)
+        if len(slot) == 0:
+            return
+        stamps = self.stamps[slot, ring]
+        positions = self.positions[slot, ring]
+        steps = grid.index(stamps)
+        order = np.lexsort((stamps, steps, slot))
+        slot, steps, stamps, positions = slot[order], steps[order], stamps[order], positions[order]
+        last = np.ones(len(slot), dtype=bool)
+        last[:-1] = (slot[1:] != slot[:-1]) | (steps[1:] != steps[:-1])
+        self.steps[:] = _EMPTY
+        self.positions[:] = np.nan
+        ring = steps[last] % RING_STEPS
+        self.positions[slot[last], ring] = positions[last]
+        self.steps[slot[last], ring] = steps[last]
+        self.stamps[slot[last], ring] = stamps[last]
+
+
+@dataclass
+class TickResult:
+    """Predictions of one tick (``P`` predicted tracks, ``S`` tracks in the scene).
+
+    Attributes:
+        stamp_ns: prediction time: the end of the t0 step; future step ``j`` is at
+            ``stamp_ns + (j + 1) * 0.4 s``.
+        step: grid index of the t0 step.
+        frame_id: frame of the tracks (and of the paths).
+        ids: ``[P]`` int64 ids of the predicted tracks; namespaces: ``[P]`` their
+            marker namespaces (object array of str).
+        paths: ``[K, T_PRED, P, 2]`` predicted positions, modes ranked.
+        incomplete: ``[P]`` bool, history had a gap.
+        scene_ids, scene_namespaces: ``[S]`` every track with an observation in the
+            window; history: ``[T_OBS, S, 2]`` their histories (the model's input);
+            predicted: ``[S]`` bool.
+        obstacles: ``[M, 2]`` obstacle nodes used in the second pass.
+        first_pass_only: no usable map (none yet, other frame, or use_obstacles off).
+        withdrawn_ids: ids published at the previous tick and not now (their paths must go).
+    """
+
+    stamp_ns: int
+    step: int
+    frame_id: str
+    ids: np.ndarray
+    namespaces: np.ndarray
+    paths: np.ndarray
+    incomplete: np.ndarray
+    scene_ids: np.ndarray
+    scene_namespaces: np.ndarray
+    history: np.ndarray
+    predicted: np.ndarray
+    obstacles: np.ndarray
+    first_pass_only: bool
+    withdrawn_ids: np.ndarray
+
+    @property
+    def keys(self) -> list[TrackKey]:
+        """``[P]`` keys ``(namespace, id)`` of the predicted tracks."""
+        return list(zip(self.namespaces.tolist(), self.ids.tolist()))
+
+
+@dataclass
+class Health:
+    """Figures for ``/diagnostics``."""
+
+    tracks_held: int
+    tracks_predicted: int
+    tracks_waiting: int
+    obstacle_nodes: int
+    latency_p50_ms: float
+    latency_p99_ms: float
+    deadline_misses: int
+    ticks: int
+    map_state: str
+    dropped: dict[str, int]
+    skipped: dict[str, int]
+
+
+def _python_log(level: int, text: str) -> None:
+    logging.getLogger("stgnit_ros.service").log(level, text)
+
+
+class PredictionService:
+    """Live state of the predictor: feed it tracks and maps, call :meth:`tick` each period."""
+
+    def __init__(self, config: ServiceConfig, predictor: TwoPassPredictor, log: LogFn | None = None) -> None:
+        if config.num_modes > predictor.num_modes:
+            raise ValueError(f"num_modes = {config.num_modes} but the model predicts {predictor.num_modes} modes")
+        self.config = config
+        obstacles = ObstacleConfig(
+            enabled=config.use_obstacles,
+            od=config.obstacle_distance,
+            max_nodes=config.max_obstacle_nodes,
+            cell_size=predictor.config.obstacles.cell_size,
+            occupied_threshold=config.occupied_threshold,
+        )
+        predictor.config = replace(
+            predictor.config, ordering=replace(predictor.config.ordering, enabled=config.use_clustering), obstacles=obstacles
+        )
+        self.predictor = predictor
+        self.log = log or _python_log
+        self.buffers = TrackBuffers(config.max_tracks)
+        self.grid = StepGrid()
+        self.tracks_frame: str | None = None
+        self.map: OccupancyMap | None = None
+        self.obstacle_nodes: ObstacleNodes | None = None
+        self.dropped: Counter = Counter()
+        self.skipped: Counter = Counter()
+        self.deadline_misses = 0
+        self.ticks = 0
+        self.latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self.last_result: TickResult | None = None
+        self._aligned = False
+        self._last_tick_ns: int | None = None
+        self._last_receive_ns: int | None = None
+        self._published_ids = np.zeros(0, dtype=np.int64)
+        self._warned_at: dict[str, int] = {}
+        self._said_once: set[str] = set()
+        self._delay_ns = round(config.tick_delay_s * 1e9)
+
+    @classmethod
+    def from_config(cls, config: ServiceConfig, log: LogFn | None = None) -> PredictionService:
+        """Load the model named by ``config`` (clear error if it does not exist)."""
+        import torch
+
+        path = config.resolved_model_path()
+        if not path.is_file():
+            hint = "" if config.model_path else " (the shipped weights are missing: train them, or set model_path)"
+            raise FileNotFoundError(f"model_path {str(path)!r} does not exist{hint}")
+        torch.set_num_threads(config.torch_threads)
+        try:
+            predictor = TwoPassPredictor.load(path, config.device)
+        except (RuntimeError, AssertionError) as exc:  # bad device or file
+            raise RuntimeError(f"cannot load {path} on device {config.device!r}: {exc}") from exc
+        return cls(config, predictor, log)
+
+    # --- logging and counting -------------------------------------------------
+
+    def reject(self, reason: str, count: int, detail: str, now_ns: int) -> None:
+        """Count ``count`` rejected items of ``reason`` and warn (throttled per reason)."""
+        if count <= 0:
+            return
+        self.dropped[reason] += count
+        last = self._warned_at.get(reason)
+        if last is None or now_ns - last >= WARN_THROTTLE_S * 1e9 or now_ns < last:
+            self._warned_at[reason] = now_ns
+            self.log(logging.WARNING, f"dropped {count} ({reason}, {self.dropped[reason]} so far): {detail}")
+
+    def say_once(self, topic: str, level: int, text: str) -> None:
+        if topic not in self._said_once:
+            self._said_once.add(topic)
+            self.log(level, text)
+
+    def record_latency(self, seconds: float) -> None:
+        """One tick callback took ``seconds`` (wall); longer than a period is a deadline miss."""
+        self.latencies.append(seconds)
+        if seconds > self.config.period_ns * 1e-9:
+            self.deadline_misses += 1
+
+    # --- clock ------------------------------------------------------------------
+
+    def _clock_jumped_back(self, now_ns: int, last_ns: int | None, what: str) -> bool:
+        if last_ns is None or now_ns >= last_ns:
+            return False
+        self.log(logging.WARNING, f"clock jumped back by {(last_ns - now_ns) / 1e9:.3f} s ({what}): clearing all tracks")
+        self.buffers.clear()
+        self.tracks_frame = None
+        self._published_ids = np.zeros(0, dtype=np.int64)
+        self._last_tick_ns = None
+        self._last_receive_ns = None
+        self._aligned = False
+        return True
+
+    def align(self, tick_ns: int) -> None:
+        """Put the step boundaries at ``tick_ns - tick_delay_s`` (+ whole steps); re-bin what is held."""
+        self.grid = StepGrid(int(tick_ns) - self._delay_ns)
+        self.buffers.rebin(self.grid)
+        self._aligned = True
+
+    # --- input ------------------------------------------------------------------
+
+    def ingest_map(self, grid: OccupancyMap) -> None:
+        """The latest grid wins; it is converted to obstacle points once, here."""
+        self.map = grid
+        self.obstacle_nodes = ObstacleNodes(grid, self.predictor.config.obstacles)
+        self.log(logging.INFO, f"map {grid.occupied.shape[1]}x{grid.occupied.shape[0]} at {grid.resolution} m in frame '{grid.frame_id}': "
+                 f"{len(self.obstacle_nodes.points)} obstacle points")
+
+    def ingest_tracks(self, update: TrackUpdate, receive_ns: int) -> None:
+        """Store the observations of one tracker message received at ``receive_ns``."""
+        receive_ns = int(receive_ns)
+        self._clock_jumped_back(receive_ns, self._last_receive_ns, "tracks received")
+        self._last_receive_ns = receive_ns
+        self.skipped.update(update.skipped)
+        for reason, count in update.dropped.items():
+            self.reject(reason, count, "tracks message", receive_ns)
+        observed = set(update.keys)
+        if update.clear:
+            gone = [s for s in np.flatnonzero(self.buffers.in_use) if self.buffers.key(s) not in observed]
+            self.buffers.release(np.asarray(gone, dtype=np.int64))
+        ended = self.buffers.find([k for k in update.ended if k not in observed])
+        self.skipped["delete_unknown_track"] += int((ended < 0).sum())
+        self.buffers.release(ended[ended >= 0])
+        if self.buffers.in_use.sum() == 0:
+            self.tracks_frame = None
+        if not update.keys:
+            return
+        self._store(update, receive_ns)
+
+    def _store(self, update: TrackUpdate, receive_ns: int) -> None:
+        n = len(update.keys)
+        stamps = np.asarray(update.stamps_ns, dtype=np.int64).copy()
+        unstamped = stamps == 0
+        if unstamped.any():
+            self.say_once("zero_stamp", logging.WARNING, "tracks with a zero stamp: using the receive time instead (warned once)")
+            self.skipped["zero_stamp"] += int(unstamped.sum())
+            stamps[unstamped] = receive_ns
+        positions = np.asarray(update.positions, dtype=np.float64).reshape(n, 2)
+        ids = np.array([k[1] for k in update.keys], dtype=np.int64)
+        frames = np.asarray(update.frame_ids, dtype=object)
+        if self.tracks_frame is None:
+            named = frames[frames != ""]
+            self.tracks_frame = str(named[0]) if len(named) else None
+        window_ns = (T_OBS + 1) * self.grid.length_ns + self._delay_ns
+        checks = [
+            ("non_finite_position", ~np.isfinite(positions).all(axis=1), "NaN or inf position"),
+            ("id_out_of_range", (ids < 0) | (ids > MAX_TRACK_ID), f"track id outside [0, {MAX_TRACK_ID}]"),
+            ("empty_frame_id", frames == "", "marker without header.frame_id"),
+            ("frame_mismatch", frames != self.tracks_frame, f"tracks must all be in frame '{self.tracks_frame}' (no tf2)"),
+            ("stamp_too_old", stamps < receive_ns - window_ns, "stamp older than the history window"),
+            ("stamp_in_future", stamps > receive_ns + self.grid.length_ns, "stamp ahead of the clock (use_sim_time mismatch?)"),
+        ]
+        ok = np.ones(n, dtype=bool)
+        for reason, bad, detail in checks:
+            bad = bad & ok
+            self.reject(reason, int(bad.sum()), detail, receive_ns)
+            ok &= ~bad
+        keep = np.flatnonzero(ok)
+        keys = [update.keys[i] for i in keep]
+        slots = self.buffers.find(keys)
+        late = np.zeros(len(keep), dtype=bool)
+        held = slots >= 0
+        late[held] = stamps[keep[held]] < self.buffers.last_stamp[slots[held]]
+        self.reject("stamp_out_of_order", int(late.sum()), "stamp older than the track's previous detection", receive_ns)
+        new = np.flatnonzero(~held)
+        if len(new):
+            slots[new] = self._create_slots([keys[i] for i in new], receive_ns)
+        use = ~late & (slots >= 0)
+        idx = keep[use]
+        self.buffers.observe(slots[use], self.grid.index(stamps[idx]), stamps[idx], positions[idx])
+
+    def _create_slots(self, keys: list[TrackKey], now_ns: int) -> np.ndarray:
+        """Slots for new tracks; evicts the longest-unseen when full. -1 where none is left."""
+        buf = self.buffers
+        needed = len(keys) - int((~buf.in_use).sum())
+        if needed > 0:
+            used = np.flatnonzero(buf.in_use)
+            oldest = used[np.argsort(buf.last_stamp[used], kind="stable")[:needed]]
+            detail = f"more than max_tracks = {buf.capacity} tracks: forgot the longest-unseen"
+            self.reject("evicted_max_tracks", len(oldest), detail, now_ns)
+            buf.release(oldest)
+        slots = np.full(len(keys), -1, dtype=np.int64)
+        made = buf.create(keys)
+        slots[: len(made)] = made
+        self.reject("over_max_tracks", len(keys) - len(made), f"one message has more than max_tracks = {buf.capacity} tracks", now_ns)
+        return slots
+
+    # --- tick -------------------------------------------------------------------
+
+    def tick(self, now_ns: int) -> TickResult:
+        """Predict the step that ended at ``now_ns - tick_delay_s`` (``now_ns``: the timer's time)."""
+        now_ns = int(now_ns)
+        self._clock_jumped_back(now_ns, self._last_tick_ns, "timer")
+        self._last_tick_ns = now_ns
+        t_end = now_ns - self._delay_ns
+        if not self._aligned or not self.grid.on_grid(t_end):
+            if self._aligned:
+                self.log(logging.INFO, "timer moved off the step grid: re-aligning the grid to it")
+            self.align(now_ns)
+        k = int(self.grid.index(t_end))
+        stamp_ns = self.grid.end(k)
+        buf = self.buffers
+        stale = buf.in_use & (stamp_ns - buf.last_stamp >= round(self.config.stale_timeout_s * 1e9))
+        self.skipped["stale_track"] += int(stale.sum())
+        buf.release(np.flatnonzero(stale))
+        if not buf.in_use.any():
+            self.tracks_frame = None
+        slots = np.flatnonzero(buf.in_use)
+        slots = slots[np.lexsort((buf.ns_index[slots], buf.ids[slots]))]
+        history = buf.history(slots, k)
+        in_window = observed_mask(history).any(axis=0)
+        slots, history = slots[in_window], history[:, in_window]
+        nodes = self._usable_obstacle_nodes(now_ns)
+        pred = self.predictor.predict(history, nodes, use_obstacles=nodes is not None)
+        predicted = pred.predicted
+        p_slots = slots[predicted]
+        ids = buf.ids[p_slots]
+        namespaces = np.asarray(buf.namespaces + [""], dtype=object)[buf.ns_index[slots]]
+        self._check_duplicate_ids(ids, now_ns)
+        withdrawn = np.setdiff1d(self._published_ids, ids)
+        self._published_ids = np.unique(ids)
+        self.ticks += 1
+        result = TickResult(
+            stamp_ns=stamp_ns,
+            step=k,
+            frame_id=self.tracks_frame or "",
+            ids=ids,
+            namespaces=namespaces[predicted],
+            paths=pred.paths[: self.config.num_modes][:, :, predicted],
+            incomplete=~complete_condition(history[:, predicted]),
+            scene_ids=buf.ids[slots],
+            scene_namespaces=namespaces,
+            history=history,
+            predicted=predicted,
+            obstacles=pred.obstacles,
+            first_pass_only=nodes is None,
+            withdrawn_ids=withdrawn,
+        )
+        self.last_result = result
+        return result
+
+    def _usable_obstacle_nodes(self, now_ns: int) -> ObstacleNodes | None:
+        if not self.config.use_obstacles:
+            return None
+        if self.obstacle_nodes is None:
+            self.say_once("no_map", logging.INFO, "no map received yet: predicting with the first pass only (no obstacle nodes)")
+            return None
+        if self.tracks_frame is not None and self.map is not None and self.map.frame_id != self.tracks_frame:
+            detail = f"map frame '{self.map.frame_id}' is not the tracks frame '{self.tracks_frame}': map not used"
+            self.reject("map_frame_mismatch", 1, detail, now_ns)
+            return None
+        return self.obstacle_nodes
+
+    def _check_duplicate_ids(self, ids: np.ndarray, now_ns: int) -> None:
+        _, counts = np.unique(ids, return_counts=True)
+        dup = int((counts - 1).sum())
+        self.reject("duplicate_output_id", dup, "tracks of different namespaces share an id; set track_namespaces", now_ns)
+
+    # --- health -----------------------------------------------------------------
+
+    def health(self) -> Health:
+        lat = np.asarray(self.latencies) * 1e3
+        last = self.last_result
+        n_pred = len(last.ids) if last else 0
+        if not self.config.use_obstacles:
+            map_state = "disabled"
+        elif self.map is None:
+            map_state = "none yet (first pass only)"
+        elif self.tracks_frame is not None and self.map.frame_id != self.tracks_frame:
+            map_state = f"frame '{self.map.frame_id}' != tracks frame '{self.tracks_frame}' (not used)"
+        else:
+            shape = self.map.occupied.shape
+            map_state = f"{shape[1]}x{shape[0]} in '{self.map.frame_id}'"
+        return Health(
+            tracks_held=len(self.buffers),
+            tracks_predicted=n_pred,
+            tracks_waiting=(len(last.scene_ids) - n_pred) if last else 0,
+            obstacle_nodes=len(last.obstacles) if last else 0,
+            latency_p50_ms=float(np.percentile(lat, 50)) if len(lat) else math.nan,
+            latency_p99_ms=float(np.percentile(lat, 99)) if len(lat) else math.nan,
+            deadline_misses=self.deadline_misses,
+            ticks=self.ticks,
+            map_state=map_state,
+            dropped=dict(sorted(self.dropped.items())),
+            skipped=dict(sorted(self.skipped.items())),
+        )

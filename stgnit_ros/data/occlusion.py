@@ -1,0 +1,375 @@
+"""Egocentric occlusion: a static sensor model plus plain random removal.
+
+Turns top-down trajectories (every pedestrian at every step, ``[S, P, 2]`` with
+NaN where unobserved) into what a sensor-mounted tracker would report:
+
+- a sensor at a pose ``(x, y, yaw)`` sees pedestrians within ``range_m`` and
+  inside a field of view ``fov_deg`` centred on ``yaw``;
+- pedestrians are discs of radius ``ped_radius``; the sensor looks at
+  ``n_rays`` points across each one's width (the centre alone for one ray), and
+  a ray is blocked by any pedestrian *closer* than the target whose disc it
+  crosses, or by occupied cells of an :class:`OccupancyMap` (sampled along the
+  ray every ``ray_step`` metres, up to the target's own disc); the pedestrian
+  is visible when at least ``min_visible_share`` of its rays are clear (a
+  detector finds partly hidden people);
+- on top, a share ``drop_share`` of the remaining observations is removed at
+  random (independently per observation, from ``seed``), the ``p-c`` style.
+
+A pedestrian that is not visible at a step is missing from the tracks at that
+step; the ground truth keeps it. :func:`history_stats` counts how many of the
+8-step histories the node would predict from are incomplete.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from stgnit_ros.config import MIN_OBSERVED, T_OBS
+from stgnit_ros.core.history import observed_mask
+from stgnit_ros.core.obstacles import OccupancyMap
+
+#: Bound on the elements of one vectorised chunk (pairs or ray samples).
+_CHUNK_ELEMENTS = 2_000_000
+
+
+@dataclass
+class Sensor:
+    """A static range sensor in the recording's frame.
+
+    Attributes:
+        x, y: position in metres.
+        yaw: heading of the field of view's centre, radians.
+        range_m: maximum range in metres (centre distance).
+        fov_deg: field of view in degrees (360 = all around).
+    """
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    range_m: float = 20.0
+    fov_deg: float = 360.0
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "yaw", "range_m", "fov_deg"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"sensor {name} must be finite, got {getattr(self, name)}")
+        if self.range_m <= 0:
+            raise ValueError(f"sensor range_m must be > 0, got {self.range_m}")
+        if not 0 < self.fov_deg <= 360:
+            raise ValueError(f"sensor fov_deg must be in (0, 360], got {self.fov_deg}")
+
+    @property
+    def position(self) -> np.ndarray:
+        """``[2]`` sensor position."""
+        return np.array([self.x, self.y], dtype=np.float64)
+
+
+@dataclass
+class OcclusionConfig:
+    """What is removed from the tracks.
+
+    Attributes:
+        sensor: the line-of-sight model, or None (no egocentric occlusion).
+        ped_radius: pedestrians are discs of this radius (metres) for blocking.
+        n_rays: sight rays per pedestrian, across its width (1 = the centre only).
+        min_visible_share: visible when at least this share of the rays is clear.
+        drop_share: share of the observations left after the sensor model that is removed at random.
+        seed: seed of the random removal.
+        ray_step: spacing of map samples along a line of sight (metres); None = a quarter of the grid resolution.
+    """
+
+    sensor: Sensor | None = None
+    ped_radius: float = 0.25
+    n_rays: int = 5
+    min_visible_share: float = 0.4
+    drop_share: float = 0.0
+    seed: int = 0
+    ray_step: float | None = None
+
+    def __post_init__(self) -> None:
+        if not self.ped_radius >= 0:
+            raise ValueError(f"ped_radius must be >= 0, got {self.ped_radius}")
+        if self.n_rays < 1:
+            raise ValueError(f"n_rays must be >= 1, got {self.n_rays}")
+        if not 0.0 < self.min_visible_share <= 1.0:
+            raise ValueError(f"min_visible_share must be in (0, 1], got {self.min_visible_share}")
+        if not 0.0 <= self.drop_share < 1.0:
+            raise ValueError(f"drop_share must be in [0, 1), got {self.drop_share}")
+        if self.ray_step is not None and not self.ray_step > 0:
+            raise ValueError(f"ray_step must be > 0, got {self.ray_step}")
+
+    def to_dict(self) -> dict:
+        """Plain dict (for bag metadata)."""
+        return asdict(self)
+
+
+@dataclass
+class Visibility:
+    """Per-observation outcome of the sensor model; all masks ``[S, P]`` bool.
+
+    ``blocked_by_peds`` / ``blocked_by_map``: too few rays clear of pedestrians
+    alone / of the map alone; ``blocked``: too few clear of both. The causes may
+    overlap; ``visible`` is an observed position with none of them.
+    """
+
+    observed: np.ndarray
+    out_of_range: np.ndarray
+    out_of_fov: np.ndarray
+    blocked_by_peds: np.ndarray
+    blocked_by_map: np.ndarray
+    blocked: np.ndarray
+    visible: np.ndarray
+
+
+@dataclass
+class OcclusionResult:
+    """Tracks as the sensor reports them.
+
+    Attributes:
+        tracks: ``[S, P, 2]`` ground truth with hidden and dropped observations set to NaN.
+        visibility: the sensor model's masks (all True ``visible`` where there is no sensor).
+        dropped: ``[S, P]`` bool, removed by the random removal.
+        counts: observation counts per cause (for reports).
+    """
+
+    tracks: np.ndarray
+    visibility: Visibility
+    dropped: np.ndarray
+    counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def removed(self) -> np.ndarray:
+        """``[S, P]`` bool: observed in the ground truth, missing from the tracks."""
+        return self.visibility.observed & ~observed_mask(self.tracks)
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+def sight_points(positions: np.ndarray, sensor_xy: np.ndarray, radius: float, n_rays: int) -> np.ndarray:
+    """``[S, P, R, 2]`` points a sensor looks at on each pedestrian's disc.
+
+    ``R = n_rays`` points evenly across the disc's width, perpendicular to the
+    line of sight, at offsets from ``-0.8 r`` to ``+0.8 r`` (the centre alone
+    for one ray). NaN where a position is NaN.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    rel = positions - sensor_xy
+    dist = np.hypot(rel[..., 0], rel[..., 1])
+    unit = rel / np.where(dist > 0, dist, 1.0)[..., None]
+    normal = np.stack([-unit[..., 1], unit[..., 0]], axis=-1)
+    offsets = np.linspace(-0.8, 0.8, n_rays) * radius if n_rays > 1 else np.zeros(1)
+    return positions[..., None, :] + offsets[:, None] * normal[..., None, :]
+
+
+def blocked_by_pedestrians(positions: np.ndarray, sensor_xy: np.ndarray, radius: float, n_rays: int = 1) -> np.ndarray:
+    """``[S, P, R]`` bool: the ray to each sight point crosses a closer pedestrian's disc.
+
+    Args:
+        positions: ``[S, P, 2]`` positions, NaN = absent (absent pedestrians block nothing).
+        sensor_xy: ``[2]`` sensor position.
+        radius: disc radius of the pedestrians (metres).
+        n_rays: sight points per pedestrian (:func:`sight_points`); 1 = the centre.
+
+    A blocker must be closer to the sensor than the target's centre. Vectorised
+    over steps and pairs: each step's observed pedestrians are packed into
+    ``[S, N]`` (N = most present at one step) and the ``[S, N, R, N]`` ray/disc
+    tests are done in chunks of steps.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    sensor_xy = np.asarray(sensor_xy, dtype=np.float64)
+    n_steps, n_peds = positions.shape[:2]
+    obs = observed_mask(positions)
+    out = np.zeros((n_steps, n_peds, n_rays), dtype=bool)
+    n_max = int(obs.sum(axis=1).max(initial=0))
+    if n_max < 2 or radius <= 0:
+        return out
+    order = np.argsort(~obs, axis=1, kind="stable")[:, :n_max]  # [S, N] observed first
+    valid = np.take_along_axis(obs, order, axis=1)
+    packed = np.where(valid[..., None], np.take_along_axis(positions, order[..., None], axis=1), sensor_xy + 1.0)  # [S, N, 2]
+    centre = packed - sensor_xy
+    dist = np.hypot(centre[..., 0], centre[..., 1])  # [S, N]
+    ray = sight_points(packed, sensor_xy, radius, n_rays) - sensor_xy  # [S, N, R, 2]
+    ray_len = np.hypot(ray[..., 0], ray[..., 1])
+    ray_len = np.where(ray_len > 0, ray_len, 1.0)
+    chunk = max(1, _CHUNK_ELEMENTS // (n_max * n_max * n_rays))
+    eye = np.eye(n_max, dtype=bool)[:, None, :]  # [N, 1, N]
+    for s0 in range(0, n_steps, chunk):
+        sl = slice(s0, s0 + chunk)
+        q, ln, c, d, v = ray[sl], ray_len[sl], centre[sl], dist[sl], valid[sl]
+        # target i (axis 1), its ray r (axis 2), blocker j (axis 3)
+        along = np.einsum("sirk,sjk->sirj", q, c) / ln[..., None]
+        cross = q[..., None, 0] * c[:, None, None, :, 1] - q[..., None, 1] * c[:, None, None, :, 0]
+        perp = np.abs(cross) / ln[..., None]
+        seg_dist = np.where(along >= 0, perp, d[:, None, None, :])
+        closer = d[:, None, None, :] < d[:, :, None, None]
+        hit = v[:, :, None, None] & v[:, None, None, :] & ~eye & closer & (seg_dist < radius)
+        blocked = hit.any(axis=3)  # [s, N, R] in packed order
+        rows = np.nonzero(blocked.any(axis=2))
+        out[rows[0] + s0, order[sl][rows]] = blocked[rows]
+    return out
+
+
+def blocked_by_map(
+    positions: np.ndarray,
+    sensor_xy: np.ndarray,
+    grid: OccupancyMap,
+    radius: float = 0.0,
+    n_rays: int = 1,
+    step: float | None = None,
+) -> np.ndarray:
+    """``[S, P, R]`` bool: an occupied cell lies on the ray to each sight point.
+
+    Args:
+        positions: ``[S, P, 2]``, NaN = absent.
+        sensor_xy: ``[2]`` sensor position; it must lie in a free cell.
+        grid: the occupancy map.
+        radius: pedestrian radius: the sight points (:func:`sight_points`) and
+            where the ray stops (this far short of the sight point, the target's own disc).
+        n_rays: sight points per pedestrian.
+        step: sample spacing in metres (default a quarter of the grid resolution).
+
+    Each ray is sampled at ``(k + 0.5) * step`` for ``k = 0, 1, ...``; a sample
+    inside an occupied cell blocks.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    sensor_xy = np.asarray(sensor_xy, dtype=np.float64)
+    if grid.contains_occupied(sensor_xy[None])[0]:
+        raise ValueError(f"sensor at ({sensor_xy[0]:.2f}, {sensor_xy[1]:.2f}) lies in an occupied map cell; move it into free space")
+    step = step or grid.resolution / 4.0
+    obs = observed_mask(positions)
+    out = np.zeros((*obs.shape, n_rays), dtype=bool)
+    idx = np.nonzero(obs)
+    if len(idx[0]) == 0 or not grid.occupied.any():
+        return out
+    rel = sight_points(positions[idx][None], sensor_xy, radius, n_rays)[0].reshape(-1, 2) - sensor_xy  # [M * R, 2]
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    reach = dist - radius
+    unit = rel / np.where(dist > 0, dist, 1.0)[:, None]
+    n_samples = max(1, int(np.ceil(reach.max(initial=0.0) / step)))
+    t = (np.arange(n_samples) + 0.5) * step  # [L]
+    chunk = max(1, _CHUNK_ELEMENTS // n_samples)
+    hit = np.zeros(len(dist), dtype=bool)
+    for m0 in range(0, len(dist), chunk):
+        sl = slice(m0, m0 + chunk)
+        pts = sensor_xy + t[None, :, None] * unit[sl, None, :]  # [m, L, 2]
+        inside = grid.contains_occupied(pts) & (t[None, :] < reach[sl, None])
+        hit[sl] = inside.any(axis=1)
+    out[idx] = hit.reshape(-1, n_rays)
+    return out
+
+
+def sensor_visibility(
+    positions: np.ndarray,
+    sensor: Sensor,
+    ped_radius: float,
+    grid: OccupancyMap | None,
+    n_rays: int = 1,
+    min_visible_share: float = 0.5,
+    ray_step: float | None = None,
+) -> Visibility:
+    """The sensor model on ``[S, P, 2]`` positions (NaN = absent); see the module doc.
+
+    A pedestrian in range and field of view is visible when at least
+    ``min_visible_share`` of its ``n_rays`` sight rays are clear of other
+    pedestrians and of occupied cells.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    obs = observed_mask(positions)
+    rel = positions - sensor.position
+    dist = np.hypot(rel[..., 0], rel[..., 1])
+    out_of_range = obs & ~(dist <= sensor.range_m)
+    if sensor.fov_deg >= 360:
+        out_of_fov = np.zeros_like(obs)
+    else:
+        bearing = _wrap(np.arctan2(rel[..., 1], rel[..., 0]) - sensor.yaw)
+        out_of_fov = obs & ~(np.abs(np.nan_to_num(bearing, nan=np.pi)) <= np.radians(sensor.fov_deg) / 2)
+    peds = blocked_by_pedestrians(positions, sensor.position, ped_radius, n_rays)
+    if grid is not None:
+        walls = blocked_by_map(positions, sensor.position, grid, ped_radius, n_rays, ray_step)
+    else:
+        walls = np.zeros_like(peds)
+    need = min_visible_share - 1e-9
+
+    def hidden(blocked: np.ndarray) -> np.ndarray:
+        return obs & ((~blocked).mean(axis=-1) < need)
+
+    by_peds, by_map, by_any = hidden(peds), hidden(walls), hidden(peds | walls)
+    visible = obs & ~out_of_range & ~out_of_fov & ~by_any
+    return Visibility(obs, out_of_range, out_of_fov, by_peds, by_map, by_any, visible)
+
+
+def random_removal(observed: np.ndarray, share: float, seed: int) -> np.ndarray:
+    """``[S, P]`` bool: each observed entry of ``observed`` ``[S, P]`` removed with probability ``share``.
+
+    Deterministic: the draw is one ``default_rng(seed).random(observed.shape)``.
+    """
+    if share <= 0:
+        return np.zeros(observed.shape, dtype=bool)
+    draw = np.random.default_rng(seed).random(observed.shape)
+    return observed & (draw < share)
+
+
+def occlude(positions: np.ndarray, config: OcclusionConfig, grid: OccupancyMap | None = None) -> OcclusionResult:
+    """Apply the sensor model and the random removal to ground-truth positions ``[S, P, 2]``."""
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.ndim != 3 or positions.shape[-1] != 2:
+        raise ValueError(f"positions must be [S, P, 2], got shape {positions.shape}")
+    obs = observed_mask(positions)
+    if config.sensor is not None:
+        vis = sensor_visibility(positions, config.sensor, config.ped_radius, grid, config.n_rays, config.min_visible_share, config.ray_step)
+    else:
+        none = np.zeros_like(obs)
+        vis = Visibility(obs, none, none, none, none, none, obs.copy())
+    dropped = random_removal(vis.visible, config.drop_share, config.seed)
+    keep = vis.visible & ~dropped
+    tracks = np.where(keep[..., None], positions, np.nan)
+    counts = {
+        "observations_gt": int(obs.sum()),
+        "observations_tracks": int(keep.sum()),
+        "hidden_out_of_range": int(vis.out_of_range.sum()),
+        "hidden_out_of_fov": int(vis.out_of_fov.sum()),
+        "hidden_by_pedestrians": int(vis.blocked_by_peds.sum()),
+        "hidden_by_map": int(vis.blocked_by_map.sum()),
+        "hidden_total": int((obs & ~vis.visible).sum()),
+        "dropped_random": int(dropped.sum()),
+    }
+    return OcclusionResult(tracks, vis, dropped, counts)
+
+
+@dataclass
+class HistoryStats:
+    """Histories the node would predict from (``p`` rule) and how many are incomplete.
+
+    Attributes:
+        predicted: (step, pedestrian) pairs whose ``T_OBS``-step history ending
+            at the step meets the prediction condition (observed at t0 and at
+            ``MIN_OBSERVED``+ steps).
+        incomplete: those among them with at least one unobserved history step.
+    """
+
+    predicted: int
+    incomplete: int
+
+    @property
+    def share(self) -> float:
+        """Incomplete share of the predicted histories (0 when there are none)."""
+        return self.incomplete / self.predicted if self.predicted else 0.0
+
+
+def history_stats(tracks: np.ndarray, t_obs: int = T_OBS, min_observed: int = MIN_OBSERVED) -> HistoryStats:
+    """Count predicted and incomplete ``t_obs``-step histories in ``tracks`` ``[S, P, 2]``.
+
+    Every step t0 >= ``t_obs - 1`` ends one history per pedestrian.
+    """
+    obs = observed_mask(np.asarray(tracks, dtype=np.float64))
+    if obs.shape[0] < t_obs:
+        return HistoryStats(0, 0)
+    csum = np.concatenate([np.zeros((1, obs.shape[1]), dtype=np.int64), np.cumsum(obs, axis=0)])
+    counts = csum[t_obs:] - csum[:-t_obs]  # [S - t_obs + 1, P]: observed steps in the window ending at t0
+    predicted = obs[t_obs - 1 :] & (counts >= min_observed)
+    incomplete = predicted & (counts < t_obs)
+    return HistoryStats(int(predicted.sum()), int(incomplete.sum()))

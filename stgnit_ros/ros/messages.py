@@ -1,0 +1,293 @@
+"""Message <-> array conversion for the predictor node (common_interfaces only).
+
+Parsing reads fields by name only, so it accepts rclpy messages and rosbags'
+deserialized dataclasses alike; building returns rclpy messages (the node
+publishes them, the bag tools serialize them with ``rclpy.serialization``).
+
+Input format (``tracks``, ``visualization_msgs/MarkerArray``): one marker per
+pedestrian, track key ``(ns, id)``, position ``pose.position`` in
+``header.frame_id`` at ``header.stamp``. ``action`` ADD/MODIFY = observed,
+DELETE = track ended, DELETEALL = every track not (re-)added later in the same
+array ended. Only body markers (CUBE, SPHERE, CYLINDER, MESH_RESOURCE) are
+pedestrians; others (labels, arrows) are skipped and counted.
+"""
+
+from __future__ import annotations
+
+import array
+from collections import Counter
+from collections.abc import Collection
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from nav_msgs.msg import OccupancyGrid
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+from stgnit_ros.config import STEP_S
+from stgnit_ros.core.obstacles import OccupancyMap
+from stgnit_ros.core.service import ALL_NAMESPACES, BadMessage, Health, TickResult, TrackUpdate
+
+# Marker constants (numeric, so rosbags dataclasses compare the same way).
+ADD = 0  # MODIFY has the same value
+DELETE = 2
+DELETEALL = 3
+CYLINDER = 3
+LINE_STRIP = 4
+#: CUBE, SPHERE, CYLINDER, MESH_RESOURCE: the marker types that are pedestrians.
+BODY_TYPES = frozenset({1, 2, 3, 10})
+
+#: Namespace of the paths of mode ``k`` (rank order, 0 = most likely).
+PATH_NAMESPACE = "stgnit/mode{k}"
+PATH_COLOUR = (1.0, 0.45, 0.05)
+PATH_WIDTH_M = 0.06
+
+#: ``predicted_points`` layout: x, y, z, t (float32), track_id (uint32), mode (uint8), 24-byte points.
+POINT_DTYPE = np.dtype(
+    {"names": ["x", "y", "z", "t", "track_id", "mode"], "formats": ["<f4", "<f4", "<f4", "<f4", "<u4", "u1"],
+     "offsets": [0, 4, 8, 12, 16, 20], "itemsize": 24}
+)
+_POINT_FIELD_TYPES = {PointField.FLOAT32: "<f4", PointField.UINT32: "<u4", PointField.UINT8: "u1", PointField.INT8: "i1",
+                      PointField.INT16: "<i2", PointField.UINT16: "<u2", PointField.INT32: "<i4", PointField.FLOAT64: "<f8"}
+
+
+def stamp_to_ns(stamp: Any) -> int:
+    """``builtin_interfaces/Time`` -> int nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    ns = int(ns)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def ns_to_duration(ns: int) -> Duration:
+    ns = int(ns)
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+# --- input: tracks --------------------------------------------------------------
+
+
+def track_update_from_markers(msg: Any, namespaces: Collection[str] = (ALL_NAMESPACES,)) -> TrackUpdate:
+    """``visualization_msgs/MarkerArray`` -> :class:`TrackUpdate` (rules in the module docstring).
+
+    Args:
+        msg: the MarkerArray (rclpy or rosbags).
+        namespaces: marker namespaces that carry pedestrians; ``"*"`` = all.
+    """
+    select_all = ALL_NAMESPACES in namespaces
+    wanted = set(namespaces)
+    dropped: Counter = Counter()
+    skipped: Counter = Counter()
+    seen: dict[tuple[str, int], tuple[float, float, int, str]] = {}
+    deleted: set[tuple[str, int]] = set()
+    clear = False
+    markers = msg.markers
+    if len(markers) == 0:
+        dropped["empty_array"] += 1
+    for m in markers:
+        if not select_all and m.ns not in wanted:
+            skipped["namespace_not_selected"] += 1
+            continue
+        action = m.action
+        if action == DELETEALL:
+            clear = True
+            seen.clear()
+            deleted.clear()
+            continue
+        key = (str(m.ns), int(m.id))
+        if action == DELETE:
+            seen.pop(key, None)
+            deleted.add(key)
+        elif action != ADD:
+            dropped["unknown_action"] += 1
+        elif m.type not in BODY_TYPES:
+            skipped["not_body_marker"] += 1
+        else:
+            if key in seen:
+                skipped["duplicate_marker"] += 1
+            p = m.pose.position
+            seen[key] = (float(p.x), float(p.y), stamp_to_ns(m.header.stamp), str(m.header.frame_id))
+    keys = list(seen)
+    values = list(seen.values())
+    return TrackUpdate(
+        keys=keys,
+        positions=np.array([v[:2] for v in values], dtype=np.float64).reshape(len(keys), 2),
+        stamps_ns=np.array([v[2] for v in values], dtype=np.int64),
+        frame_ids=[v[3] for v in values],
+        ended=sorted(deleted - set(keys)),
+        clear=clear,
+        dropped=dropped,
+        skipped=skipped,
+    )
+
+
+def track_markers_message(ids: np.ndarray, positions: np.ndarray, frame_id: str, stamp_ns: int, namespace: str = "people") -> MarkerArray:
+    """What a tracker publishes: one CYLINDER per pedestrian (``ids [N]``, ``positions [N, 2]``)."""
+    header = Header(frame_id=frame_id, stamp=ns_to_stamp(stamp_ns))
+    markers = []
+    for track_id, (x, y) in zip(np.asarray(ids).tolist(), np.asarray(positions, dtype=np.float64).reshape(-1, 2).tolist()):
+        m = Marker(header=header, ns=namespace, id=int(track_id), type=CYLINDER, action=ADD)
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, 0.85
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = 0.5, 0.5, 1.7
+        m.color = ColorRGBA(r=0.2, g=0.5, b=1.0, a=0.8)
+        markers.append(m)
+    return MarkerArray(markers=markers)
+
+
+# --- input: map -----------------------------------------------------------------
+
+
+def occupancy_map_from_grid(msg: Any, occupied_threshold: int = 65) -> OccupancyMap:
+    """``nav_msgs/OccupancyGrid`` -> :class:`OccupancyMap`; raises :class:`BadMessage` for unusable grids."""
+    info = msg.info
+    width, height, resolution = int(info.width), int(info.height), float(info.resolution)
+    frame_id = str(msg.header.frame_id)
+    if not np.isfinite(resolution) or resolution <= 0:
+        raise BadMessage("map_bad_resolution", f"map resolution {resolution} is not > 0")
+    try:
+        data = np.frombuffer(msg.data, dtype=np.int8)
+    except TypeError:  # a plain sequence
+        data = np.asarray(msg.data, dtype=np.int8)
+    if data.size != width * height:
+        raise BadMessage("map_size_mismatch", f"map has {data.size} cells for {width} x {height}")
+    q = info.origin.orientation
+    quat = np.array([q.x, q.y, q.z, q.w], dtype=np.float64)
+    if not (np.allclose(quat[:3], 0.0, atol=1e-6) and (abs(abs(quat[3]) - 1.0) < 1e-6 or quat[3] == 0.0)):
+        raise BadMessage("map_rotated", f"map origin orientation {quat.tolist()} is not the identity (rotated grids are not supported)")
+    origin = np.array([info.origin.position.x, info.origin.position.y], dtype=np.float64)
+    if not np.isfinite(origin).all():
+        raise BadMessage("map_bad_origin", f"map origin {origin.tolist()} is not finite")
+    if not frame_id:
+        raise BadMessage("map_empty_frame_id", "map without header.frame_id")
+    return OccupancyMap.from_values(data.reshape(height, width), resolution, origin, occupied_threshold, frame_id)
+
+
+def occupancy_grid_message(grid: OccupancyMap, stamp_ns: int, frame_id: str | None = None) -> OccupancyGrid:
+    """:class:`OccupancyMap` -> ``nav_msgs/OccupancyGrid`` (occupied 100, free 0)."""
+    msg = OccupancyGrid()
+    msg.header = Header(frame_id=frame_id or grid.frame_id, stamp=ns_to_stamp(stamp_ns))
+    height, width = grid.occupied.shape
+    msg.info.map_load_time = ns_to_stamp(stamp_ns)
+    msg.info.resolution = float(grid.resolution)
+    msg.info.width, msg.info.height = int(width), int(height)
+    msg.info.origin.position.x, msg.info.origin.position.y = (float(v) for v in grid.origin)
+    msg.info.origin.orientation.w = 1.0
+    msg.data = array.array("b", np.where(grid.occupied, 100, 0).astype(np.int8).tobytes())
+    return msg
+
+
+# --- output ---------------------------------------------------------------------
+
+
+def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray:
+    """One LINE_STRIP per track and mode (ns ``stgnit/mode<k>``, id = track id, 12 points).
+
+    Point ``j`` is the position at ``header.stamp + (j + 1) * 0.4 s``; alpha falls
+    with the mode rank. Tracks withdrawn since the previous tick get DELETE
+    markers; ``lifetime_ns`` removes the rest if the node stops.
+    """
+    header = Header(frame_id=result.frame_id, stamp=ns_to_stamp(result.stamp_ns))
+    lifetime = ns_to_duration(lifetime_ns)
+    markers = []
+    n_modes = result.paths.shape[0]
+    ids = result.ids.tolist()
+    for k in range(n_modes):
+        ns = PATH_NAMESPACE.format(k=k)
+        colour = ColorRGBA(r=PATH_COLOUR[0], g=PATH_COLOUR[1], b=PATH_COLOUR[2], a=float(0.6**k))
+        for p, track_id in enumerate(ids):
+            m = Marker(header=header, ns=ns, id=int(track_id), type=LINE_STRIP, action=ADD, lifetime=lifetime, color=colour)
+            m.pose.orientation.w = 1.0
+            m.scale.x = PATH_WIDTH_M
+            m.points = [Point(x=x, y=y, z=0.0) for x, y in result.paths[k, :, p].tolist()]
+            markers.append(m)
+        for track_id in result.withdrawn_ids.tolist():
+            markers.append(Marker(header=header, ns=ns, id=int(track_id), action=DELETE))
+    return MarkerArray(markers=markers)
+
+
+def predicted_points(result: TickResult) -> np.ndarray:
+    """``[K * P * T_PRED]`` structured points (:data:`POINT_DTYPE`), mode-major, then track, then time."""
+    n_modes, t_pred, n_tracks, _ = result.paths.shape
+    pts = np.zeros((n_modes, n_tracks, t_pred), dtype=POINT_DTYPE)
+    xy = result.paths.transpose(0, 2, 1, 3)  # [K, P, T, 2]
+    pts["x"], pts["y"] = xy[..., 0], xy[..., 1]
+    pts["t"] = (np.arange(1, t_pred + 1) * STEP_S)[None, None, :]
+    pts["track_id"] = result.ids.astype(np.uint32)[None, :, None]
+    pts["mode"] = np.arange(n_modes, dtype=np.uint8)[:, None, None]
+    return pts.reshape(-1)
+
+
+def predicted_points_message(result: TickResult) -> PointCloud2:
+    """``sensor_msgs/PointCloud2`` of every predicted point (a Nav2 observation source as is)."""
+    pts = predicted_points(result)
+    fields = [
+        PointField(name=name, offset=POINT_DTYPE.fields[name][1], datatype=dt, count=1)
+        for name, dt in [("x", PointField.FLOAT32), ("y", PointField.FLOAT32), ("z", PointField.FLOAT32), ("t", PointField.FLOAT32),
+                         ("track_id", PointField.UINT32), ("mode", PointField.UINT8)]
+    ]
+    return PointCloud2(
+        header=Header(frame_id=result.frame_id, stamp=ns_to_stamp(result.stamp_ns)),
+        height=1,
+        width=len(pts),
+        fields=fields,
+        is_bigendian=False,
+        point_step=POINT_DTYPE.itemsize,
+        row_step=POINT_DTYPE.itemsize * len(pts),
+        data=array.array("B", pts.tobytes()),
+        is_dense=True,
+    )
+
+
+def cloud_points(msg: Any) -> np.ndarray:
+    """Decode a little-endian ``PointCloud2`` into a structured array (one field per PointField)."""
+    dtype = np.dtype(
+        {"names": [f.name for f in msg.fields], "formats": [_POINT_FIELD_TYPES[f.datatype] for f in msg.fields],
+         "offsets": [f.offset for f in msg.fields], "itemsize": msg.point_step}
+    )
+    return np.frombuffer(bytes(msg.data), dtype=dtype, count=msg.width * msg.height)
+
+
+def path_markers_to_arrays(msg: Any) -> dict[tuple[int, int], np.ndarray]:
+    """Read ``predicted_paths`` back: ``{(mode, track id): [T_PRED, 2]}`` of its ADD markers."""
+    out = {}
+    for m in msg.markers:
+        if m.action == ADD and m.ns.startswith("stgnit/mode"):
+            out[(int(m.ns[len("stgnit/mode"):]), int(m.id))] = np.array([[p.x, p.y] for p in m.points], dtype=np.float64)
+    return out
+
+
+def diagnostics_message(health: Health, stamp_ns: int, name: str, warn: str = "") -> DiagnosticArray:
+    """``diagnostic_msgs/DiagnosticArray`` with one status; WARN with message ``warn`` if given."""
+    values = {
+        "tracks held": health.tracks_held,
+        "tracks predicted": health.tracks_predicted,
+        "tracks waiting for the condition": health.tracks_waiting,
+        "obstacle nodes used": health.obstacle_nodes,
+        "callback latency p50 (ms)": f"{health.latency_p50_ms:.1f}",
+        "callback latency p99 (ms)": f"{health.latency_p99_ms:.1f}",
+        "deadline misses": health.deadline_misses,
+        "ticks": health.ticks,
+        "map": health.map_state,
+    }
+    values.update({f"dropped: {k}": v for k, v in health.dropped.items()})
+    values.update({f"skipped: {k}": v for k, v in health.skipped.items()})
+    status = DiagnosticStatus(
+        level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK,
+        name=f"{name}: prediction",
+        message=warn or f"predicting {health.tracks_predicted} of {health.tracks_held} tracks",
+        hardware_id=name,
+        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+    )
+    return DiagnosticArray(header=Header(stamp=ns_to_stamp(stamp_ns)), status=[status])
+
+
+def clock_message(stamp_ns: int) -> Clock:
+    return Clock(clock=ns_to_stamp(stamp_ns))

@@ -1,0 +1,52 @@
+import numpy as np
+import torch
+
+from stgnit_ros.config import ModelConfig, OrderingConfig
+from stgnit_ros.core.graph import collate
+from stgnit_ros.core.history import prediction_condition
+from stgnit_ros.core.model import STGNIT, best_of_k_ade_loss
+from stgnit_ros.core.predictor import prepare_scene
+from test.conftest import walking_scene
+
+
+def _batch(seed: int, gap_prob: float = 0.3, n_scenes: int = 4):
+    scenes = []
+    for s in range(n_scenes):
+        hist, fut = walking_scene(3 + s, seed=seed + s, gap_prob=gap_prob)
+        scenes.append(prepare_scene(hist, prediction_condition(hist), OrderingConfig(), future=fut)[0])
+    return collate(scenes)
+
+
+def test_nan_histories_give_finite_outputs_and_gradients():
+    torch.manual_seed(0)
+    model = STGNIT(ModelConfig())
+    hist, fut = walking_scene(6, seed=1, gap_prob=0.5)
+    hist[:, 0] = np.nan  # a node never observed at all
+    hist[-1, 0] = [0.0, 0.0]
+    scene, _ = prepare_scene(hist, prediction_condition(hist), OrderingConfig(), obstacles=np.array([[0.0, 1.0], [2.0, 2.0]]), future=fut)
+    batch = collate([scene])
+    out = model(batch)
+    assert out.shape == (1, 3, 12, 8, 2) and torch.isfinite(out).all()
+    loss = best_of_k_ade_loss(out, batch)
+    loss.backward()
+    assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
+
+
+def test_ablation_without_codes_runs():
+    model = STGNIT(ModelConfig(use_codes=False))
+    assert torch.isfinite(model(_batch(5))).all()
+
+
+def test_a_few_training_steps_lower_the_loss():
+    torch.manual_seed(0)
+    model = STGNIT(ModelConfig())
+    batch = _batch(0)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    with torch.no_grad():
+        first = float(best_of_k_ade_loss(model(batch), batch))
+    for _ in range(40):
+        loss = best_of_k_ade_loss(model(batch), batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss.detach()) < 0.5 * first

@@ -1,0 +1,63 @@
+"""stgnit-train and stgnit-eval end to end on real data (small budgets)."""
+
+import json
+
+import torch
+
+from stgnit_ros.core.predictor import TwoPassPredictor
+from stgnit_ros.tools import evaluate, train
+
+
+def test_train_then_eval_on_a_subset(data_root, tmp_path, capsys):
+    out = tmp_path / "run"
+    train.main(
+        [
+            "--test-scene", "hotel", "--out", str(out), "--data-root", str(data_root), "--quiet",
+            "--set", "train.epochs=2", "--set", "train.max_steps_per_epoch=3", "--set", "train.threads=1",
+        ]
+    )  # fmt: skip
+    log = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in log] == [0, 1]
+    assert all(r["val_ade"] > 0 for r in log)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["test_scene"] == "hotel" and summary["train_windows"] > 1000
+    TwoPassPredictor.load(out / "best.pt")  # loadable checkpoint
+
+    # Resume continues from the last epoch.
+    train.main(
+        [
+            "--test-scene", "hotel", "--out", str(out), "--data-root", str(data_root), "--quiet", "--resume",
+            "--set", "train.epochs=3", "--set", "train.max_steps_per_epoch=2", "--set", "train.threads=1",
+        ]
+    )  # fmt: skip
+    log = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in log] == [0, 1, 2]
+
+    weights = tmp_path / "weights"
+    weights.mkdir()
+    (weights / "stgnit_hotel.pt").write_bytes((out / "best.pt").read_bytes())
+    capsys.readouterr()
+    evaluate.main(["--data-root", str(data_root), "--out", str(tmp_path / "eval"), "--weights", str(weights),
+                   "--scenes", "hotel", "--max-windows", "15", "--threads", "1", "--quiet"])  # fmt: skip
+    printed = capsys.readouterr().out
+    assert "## Table 1" in printed and "| hotel | STGN-IT |" in printed
+    res = json.loads((tmp_path / "eval" / "results.json").read_text())
+    for model in ("stgnit", "cvm", "cvm3"):
+        for cond in ("f", "p", "p-c"):
+            cell = res["models"][model][cond]["hotel"]
+            assert cell["n"] > 0 and 0 < cell["ade"] <= cell["fde"] + 1e-9
+    assert set(res["models"]["stgnit_wo_obs"]) == {"f", "p"}
+    assert "ground_truth" in res["inside_obstacles"]["hotel"]
+    assert (tmp_path / "eval" / "hotel.png").stat().st_size > 10_000
+    torch.set_num_threads(1)
+
+
+def test_config_overrides_are_checked(tmp_path):
+    cfg, tcfg = train.load_config(None, ["model.use_codes=false", "train.lr=0.01"])
+    assert cfg.model.use_codes is False and tcfg.lr == 0.01
+    try:
+        train.load_config(None, ["model.nope=1"])
+    except ValueError as err:
+        assert "nope" in str(err)
+    else:
+        raise AssertionError("unknown key accepted")
