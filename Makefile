@@ -19,8 +19,14 @@ $(STAMP): requirements.txt requirements-sim.txt setup.py
 	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
+# Main job: replay a bundled bag (a simulated egocentric scene with occlusion gaps)
+# through the node with the shipped default model; summary on stdout, figure + output bag in $(OUT)/demo.
+DEMO_BAG ?= bags/sim_doorway
 demo: setup
-	$(PY) -m stgnit_ros.tools.demo --data-root $(DATA) --out $(OUT)/demo
+	mkdir -p $(OUT)/demo
+	rm -rf $(OUT)/demo/predictions
+	$(VENV)/bin/stgnit-replay $(DEMO_BAG) --out $(OUT)/demo/predictions --json $(OUT)/demo/replay.json --png $(OUT)/demo/replay.png
+	@echo "figure: $(OUT)/demo/replay.png   figures as JSON: $(OUT)/demo/replay.json   node output bag: $(OUT)/demo/predictions"
 
 test: setup
 	$(VENV)/bin/ruff check .

@@ -28,7 +28,6 @@ setup(
         "console_scripts": [
             "stgnit-train = stgnit_ros.tools.train:main",
             "stgnit-eval = stgnit_ros.tools.evaluate:main",
-            "stgnit-demo = stgnit_ros.tools.demo:main",
             "stgnit-replay = stgnit_ros.bags.replay:main",
             "stgnit-convert = stgnit_ros.bags.convert:main",
             "stgnit-bench = stgnit_ros.tools.bench:main",

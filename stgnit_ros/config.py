@@ -37,6 +37,8 @@ class ModelConfig:
     use_codes: bool = True  # ablation "without observation codes" sets False
     #: Our addition: the decoder also sees GRU_vf's last hidden state (see core/model.py).
     decoder_skip: bool = True
+    #: Our option: displacements are decoded as offsets from the last velocity (see core/model.py).
+    velocity_prior: bool = False
     #: Pairs farther apart than this (metres, at every common step) get no edge.
     #: None = fully connected as in the paper.
     edge_radius: float | None = None

@@ -38,3 +38,48 @@ def walking_scene(n: int, seed: int = 0, gap_prob: float = 0.0, t_obs: int = 8, 
     drop[-1] = False
     hist[drop] = np.nan
     return hist, track[t_obs:]
+
+
+# --- ROS side (node, bags, colcon) ------------------------------------------------------------------------------------------------
+
+# DDS: a domain of this run only, discovery on this machine only (set before any rclpy.init).
+os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+
+@pytest.fixture(scope="session")
+def small_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A randomly initialised STGN-IT checkpoint (seed 0) that ``TwoPassPredictor.load`` reads."""
+    from stgnit_ros.config import ModelConfig, StgnitConfig
+    from stgnit_ros.core.model import STGNIT
+    from stgnit_ros.core.predictor import save_checkpoint
+
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("model") / "random.pt"
+    save_checkpoint(path, STGNIT(ModelConfig()), StgnitConfig(), {"note": "random init for tests"})
+    return path
+
+
+@pytest.fixture(scope="session")
+def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``colcon build`` of this package in a temporary workspace; returns its ``install`` folder."""
+    import shutil
+    import subprocess
+    import sys
+
+    ws = tmp_path_factory.mktemp("colcon_ws")
+    src = ws / "src" / "stgnit_ros"
+    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc")
+    for name in ("setup.py", "setup.cfg", "package.xml", "resource", "stgnit_ros", "config", "launch"):
+        if (REPO / name).is_dir():
+            shutil.copytree(REPO / name, src / name, ignore=ignore)
+        else:
+            src.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / name, src / name)
+    colcon = Path(sys.executable).parent / "colcon"
+    proc = subprocess.run(
+        [str(colcon), "build", "--event-handlers", "console_direct-", "--base-paths", "src"],
+        cwd=ws, capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, f"colcon build failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+    return ws / "install"

@@ -50,3 +50,16 @@ def test_a_few_training_steps_lower_the_loss():
         loss.backward()
         opt.step()
     assert float(loss.detach()) < 0.5 * first
+
+
+def test_velocity_prior_starts_at_constant_velocity():
+    torch.manual_seed(0)
+    model = STGNIT(ModelConfig(velocity_prior=True))
+    for p in model.MLP[-1].parameters():
+        torch.nn.init.zeros_(p)  # decoder outputs 0 -> pure constant velocity
+    hist, _ = walking_scene(4, seed=2)
+    scene, _ = prepare_scene(hist, prediction_condition(hist), OrderingConfig())
+    out = model(collate([scene]))[0, 0].detach().numpy()  # [T_pred, N, 2] scene-relative
+    steps = np.arange(1, 13)[:, None, None]
+    expected = scene.last_position[None] + steps * scene.last_velocity[None]
+    np.testing.assert_allclose(out, expected, atol=1e-5)

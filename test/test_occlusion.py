@@ -11,6 +11,7 @@ from stgnit_ros.data.occlusion import (
     Sensor,
     blocked_by_map,
     blocked_by_pedestrians,
+    edge_sensor,
     history_stats,
     occlude,
     random_removal,
@@ -161,6 +162,22 @@ def test_history_stats_counts_incomplete_windows():
     assert (stats.predicted, stats.incomplete) == (7, 4)
     assert stats.share == pytest.approx(4 / 7)
     assert history_stats(tracks[:5]).predicted == 0
+
+
+def test_edge_sensor_avoids_the_side_behind_a_wall():
+    # people all over a 10 m x 10 m square; a wall along y = 1.0 .. 1.1 hides the square from its low-y side
+    rng = np.random.default_rng(4)
+    pos = rng.uniform(0.0, 10.0, (50, 20, 2))
+    occ = np.zeros((140, 140), dtype=bool)  # from (-2, -2) at 0.1 m
+    occ[30, 20:120] = True
+    grid = OccupancyMap(occ, 0.1, np.array([-2.0, -2.0]))
+    free = edge_sensor(pos, None)
+    assert free.position[1] < 0.1 and free.yaw == pytest.approx(np.pi / 2)  # no map: the first side (low y) wins
+    sensor = edge_sensor(pos, grid)
+    assert sensor.position[1] > 4.0  # another side
+    centre = (np.nanmin(pos.reshape(-1, 2), axis=0) + np.nanmax(pos.reshape(-1, 2), axis=0)) / 2
+    toward = centre - sensor.position
+    assert np.isclose(np.arctan2(toward[1], toward[0]), sensor.yaw, atol=1e-3)  # the position is rounded to 1 mm
 
 
 def test_config_validation():

@@ -55,7 +55,10 @@ def _frame_points(frame: dict[int, tuple[float, float, float]], k: int) -> np.nd
     wz = np.arange(GROUND + 0.3, GROUND + 1.9, 0.2)
     wy, wzz = np.meshgrid(WALL_Y, wz)
     wall = np.stack([np.full(wy.size, WALL_X), wy.ravel(), wzz.ravel()], axis=1)
-    people = [np.array([[x + dx, y + dy, GROUND + z] for dx in (-0.1, 0.1) for dy in (-0.1, 0.1) for z in (0.5, 0.9)]) for x, y, _ in frame.values()]
+    people = [
+        np.array([[x + dx, y + dy, GROUND + z] for dx in (-0.1, 0.1) for dy in (-0.1, 0.1) for z in (0.5, 0.9)])
+        for x, y, _ in frame.values()
+    ]
     extra = [np.array([[-2.05, 2.05, GROUND + 1.0]])] if k == 0 else []  # something passing by once: not static
     overhead = np.array([[0.05, -2.05, GROUND + 3.0]])  # above the height band in every frame
     pts = np.concatenate([ground, wall, overhead, *people, *extra])
@@ -159,13 +162,18 @@ def test_points_in_yawed_boxes():
         ("{not json", "not valid JSON"),
         ('{"group_id": 1}', r"<root>\.frames: missing field"),
         ('{"frames": [{"items": []}]}', r"frames\[0\]\.frame_name: missing field"),
-        ('{"frames": [{"frame_name": "a.bin", "items": [{"id": 1, "boundingbox": {"x": 1, "y": 1, "z": 2}}]}]}', r"frames\[0\]\.items\[0\]\.position: missing"),
         (
-            '{"frames": [{"frame_name": "a.bin", "items": [{"id": 1, "position": {"x": 1, "y": "a", "z": 0}, "boundingbox": {"x": 1, "y": 1, "z": 2}}]}]}',
+            '{"frames": [{"frame_name": "a.bin", "items": [{"id": 1, "boundingbox": {"x": 1, "y": 1, "z": 2}}]}]}',
+            r"frames\[0\]\.items\[0\]\.position: missing",
+        ),
+        (
+            '{"frames": [{"frame_name": "a.bin", "items": [{"id": 1, "position": {"x": 1, "y": "a", "z": 0}, '
+            '"boundingbox": {"x": 1, "y": 1, "z": 2}}]}]}',
             r"frames\[0\]\.items\[0\]\.position\.y: expected a finite number",
         ),
         (
-            '{"frames": [{"frame_name": "a.bin", "items": [{"id": "x", "position": {"x": 1, "y": 1, "z": 0}, "boundingbox": {"x": 1, "y": 1, "z": 2}}]}]}',
+            '{"frames": [{"frame_name": "a.bin", "items": [{"id": "x", "position": {"x": 1, "y": 1, "z": 0}, '
+            '"boundingbox": {"x": 1, "y": 1, "z": 2}}]}]}',
             r"frames\[0\]\.items\[0\]\.id: expected an integer id",
         ),
         ('{"frames": {"a": 1}}', r"frames: expected a list"),
@@ -201,5 +209,5 @@ def test_no_bins_at_all_gives_an_empty_map(stcrowd_root: Path):
     with pytest.warns(UserWarning, match="no LiDAR frames found"):
         seq, grid, report = load_sequence(stcrowd_root, 2)
     assert report.frames_read == 0 and not grid.occupied.any()
-    with pytest.warns(UserWarning, match="4 of 4 frames have no"):
+    with pytest.warns(UserWarning, match="no LiDAR frames found"):
         assert build_grid(stcrowd_root, seq)[0].occupied.shape == grid.occupied.shape

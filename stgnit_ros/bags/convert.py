@@ -32,7 +32,8 @@ import numpy as np
 from stgnit_ros.config import STEP_S
 from stgnit_ros.core.history import observed_mask
 from stgnit_ros.core.obstacles import OccupancyMap
-from stgnit_ros.data.occlusion import OcclusionConfig, OcclusionResult, Sensor, history_stats, occlude
+from stgnit_ros.data.occlusion import OcclusionConfig, OcclusionResult, Sensor, edge_sensor, history_stats, occlude
+from stgnit_ros.data.simulate import LAYOUTS
 
 #: Stamp of step 0 in every converted bag (2023-11-14T22:13:20Z), so bags are deterministic.
 EPOCH_NS = 1_700_000_000 * 10**9
@@ -64,7 +65,9 @@ def steps_of(positions: np.ndarray, ped_ids: np.ndarray, epoch_ns: int = EPOCH_N
     from stgnit_ros.bags.io import TrackStep
 
     obs = observed_mask(positions)
-    return [TrackStep(epoch_ns + k * STEP_NS, np.asarray(ped_ids)[obs[k]].astype(np.int64), positions[k, obs[k]]) for k in range(len(positions))]
+    return [
+        TrackStep(epoch_ns + k * STEP_NS, np.asarray(ped_ids)[obs[k]].astype(np.int64), positions[k, obs[k]]) for k in range(len(positions))
+    ]
 
 
 def empty_grid(positions: np.ndarray, resolution: float = 0.1, margin: float = 3.0, frame_id: str = "") -> OccupancyMap:
@@ -78,33 +81,15 @@ def empty_grid(positions: np.ndarray, resolution: float = 0.1, margin: float = 3
     return OccupancyMap(np.zeros((h, w), dtype=bool), resolution, lo, frame_id)
 
 
-def auto_sensor(positions: np.ndarray, grid: OccupancyMap | None, range_m: float, fov_deg: float) -> Sensor:
-    """A sensor at the scene edge: the middle of the low-y side of the positions' bounding box, facing +y.
-
-    Moved towards the box centre in 0.1 m steps while it lies in an occupied cell.
-    """
-    pts = positions.reshape(-1, 2)
-    pts = pts[np.isfinite(pts).all(axis=1)]
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    pos = np.array([(lo[0] + hi[0]) / 2, lo[1]])
-    centre = (lo + hi) / 2
-    if grid is not None:
-        for _ in range(int(np.ceil((centre[1] - lo[1]) / 0.1)) + 1):
-            if not grid.contains_occupied(pos[None])[0]:
-                break
-            pos[1] += 0.1
-    return Sensor(float(pos[0]), float(pos[1]), float(np.pi / 2), range_m, fov_deg)
-
-
 def parse_sensor(text: str, positions: np.ndarray, grid: OccupancyMap | None, range_m: float, fov_deg: float) -> Sensor | None:
-    """``--sensor``: ``none``, ``origin`` (0, 0 facing +x), ``auto`` (:func:`auto_sensor`) or ``X,Y,YAW_DEG``."""
+    """``--sensor``: ``none``, ``origin`` (0, 0 facing +x), ``auto`` (:func:`~stgnit_ros.data.occlusion.edge_sensor`) or ``X,Y,YAW_DEG``."""
     key = text.strip().lower()
     if key == "none":
         return None
     if key == "origin":
         return Sensor(0.0, 0.0, 0.0, range_m, fov_deg)
     if key == "auto":
-        return auto_sensor(positions, grid, range_m, fov_deg)
+        return edge_sensor(positions, grid, range_m, fov_deg)
     try:
         x, y, yaw = (float(v) for v in text.split(","))
     except ValueError:
@@ -128,8 +113,12 @@ def convert(
         **source,
         "steps": int(positions.shape[0]),
         "pedestrians": int(positions.shape[1]),
-        "grid": {"shape": list(grid.occupied.shape), "resolution": grid.resolution, "origin": [round(float(v), 3) for v in grid.origin],
-                 "occupied_cells": int(grid.occupied.sum())},
+        "grid": {
+            "shape": list(grid.occupied.shape),
+            "resolution": grid.resolution,
+            "origin": [round(float(v), 3) for v in grid.origin],
+            "occupied_cells": int(grid.occupied.sum()),
+        },
         "occlusion": _occlusion_dict(occlusion),
         "counts": result.counts,
         "hidden_share": round(result.counts["hidden_total"] / max(int(obs.sum()), 1), 4),
@@ -167,12 +156,14 @@ def write_conversion(conv: Conversion, out: Path | str, frame_id: str = DEFAULT_
             out.unlink()
     grid = OccupancyMap(conv.grid.occupied, conv.grid.resolution, conv.grid.origin, frame_id)
     metadata = {
-        "stgnit.source": json.dumps({k: v for k, v in conv.report.items() if k in ("source", "sequence", "scene", "recording", "simulation")},
-                                    sort_keys=True),
+        "stgnit.source": json.dumps(
+            {k: v for k, v in conv.report.items() if k in ("source", "sequence", "scene", "recording", "simulation")}, sort_keys=True
+        ),
         "stgnit.occlusion": json.dumps(conv.report["occlusion"], sort_keys=True),
         "stgnit.seed": str(conv.report["occlusion"]["seed"]),
         "stgnit.report": json.dumps(conv.report, sort_keys=True),
         "stgnit.epoch_ns": str(EPOCH_NS),
+        **({"stgnit.simulation_seed": str(conv.report["simulation"]["seed"])} if "simulation" in conv.report else {}),
         "stgnit.step_ns": str(STEP_NS),
     }
     write_bag(out, frame_id, steps_of(conv.occlusion.tracks, conv.ped_ids), steps_of(conv.ground_truth, conv.ped_ids), grid, metadata)
@@ -226,8 +217,12 @@ def _add_output_args(p: argparse.ArgumentParser) -> None:
 
 def _grid_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resolution", type=float, default=0.1, help="grid resolution in metres (default 0.1)")
-    p.add_argument("--min-hit-share", type=float, default=0.5, help="cell occupied when hit in this share of the LiDAR frames (default 0.5)")
-    p.add_argument("--band", type=float, nargs=2, default=(0.2, 2.0), metavar=("LOW", "HIGH"), help="height band above the ground (default 0.2 2.0)")
+    p.add_argument(
+        "--min-hit-share", type=float, default=0.5, help="cell occupied when hit in this share of the LiDAR frames (default 0.5)"
+    )
+    p.add_argument(
+        "--band", type=float, nargs=2, default=(0.2, 2.0), metavar=("LOW", "HIGH"), help="height band above the ground (default 0.2 2.0)"
+    )
     p.add_argument("--keep-sitting", action="store_true", help="keep sitting people (boxes lower than --min-box-height) in the tracks")
     p.add_argument("--min-box-height", type=float, default=1.2, help="boxes lower than this are sitting people (default 1.2)")
 
@@ -270,6 +265,8 @@ def _cmd_eth_ucy(args: argparse.Namespace) -> Conversion:
     path = args.data_root / "eth_ucy" / "all_data" / f"{name}.txt"
     if not path.is_file():
         raise SystemExit(f"{path}: not found (is --data-root right?)")
+    if args.start < 0 or (args.steps is not None and args.steps < 1):
+        raise SystemExit(f"--start must be >= 0 and --steps >= 1, got {args.start} and {args.steps}")
     rec = read_recording(path, name)
     positions = rec.positions[args.start :]
     if args.steps is not None:
@@ -295,7 +292,9 @@ def _cmd_simulate(args: argparse.Namespace) -> Conversion:
 
     from stgnit_ros.data.simulate import SceneConfig, simulate_scene, write_stcrowd
 
-    scene = SceneConfig(seed=args.sim_seed, layout=args.layout, duration_s=args.duration, spawn_rate=args.spawn_rate, n_sitting=args.sitting)
+    scene = SceneConfig(
+        seed=args.sim_seed, layout=args.layout, duration_s=args.duration, spawn_rate=args.spawn_rate, n_sitting=args.sitting
+    )
     simulated = simulate_scene(scene)
     source = {"source": "simulate", "simulation": asdict(scene), "sequence": args.sequence}
 
@@ -333,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_cmd_eth_ucy)
 
     p = sub.add_parser("simulate", help="a simulated JuPedSim scene, written in STCrowd format and converted as 'stcrowd'")
-    p.add_argument("--layout", default="columns", help="columns, doorway or kiosk (default columns)")
+    p.add_argument("--layout", default="columns", choices=LAYOUTS, help="obstacle layout (default columns)")
     p.add_argument("--sim-seed", type=int, default=0, help="seed of the simulation (default 0)")
     p.add_argument("--duration", type=float, default=90.0, help="recorded seconds (default 90)")
     p.add_argument("--spawn-rate", type=float, default=0.7, help="pedestrians entering per second (default 0.7)")

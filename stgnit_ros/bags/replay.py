@@ -4,9 +4,8 @@ No DDS and no wall clock: messages are handed to
 :class:`~stgnit_ros.ros.node.PredictorCallbacks` in log-time order and the
 timer is simulated at ``rate_hz`` in bag time, so a replay is deterministic and
 runs as fast as the CPU allows. The first tick is placed ``tick_delay_s`` after
-the first ``/tracks`` message, so the step grid ends at the tracker's stamps
-when it runs at 2.5 Hz. Ticks run after every message logged at or before
-their time.
+the first ``/tracks`` message, so the steps end at the tracker's stamps when it
+runs at 2.5 Hz. A tick runs after every message logged at or before its time.
 
 What the node published goes to ``--out`` (an ``.mcap`` file or a bag
 directory). When the bag has ``/tracks_gt`` (same format as ``/tracks``), the
@@ -31,7 +30,7 @@ from stgnit_ros.bags.io import MAP_TOPIC, TRACKS_GT_TOPIC, TRACKS_TOPIC, Bag, re
 from stgnit_ros.config import T_PRED
 from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
 from stgnit_ros.core.obstacles import OccupancyMap
-from stgnit_ros.core.service import LogFn, PredictionService, ServiceConfig, StepGrid, TickResult
+from stgnit_ros.core.service import LogFn, PredictionService, ServiceConfig, TickResult, step_ns
 from stgnit_ros.ros.messages import track_update_from_markers
 from stgnit_ros.ros.node import DIAGNOSTICS_PERIOD_S, NODE_NAME, PredictorCallbacks
 
@@ -51,6 +50,7 @@ class ReplayResult:
     k: int
     grid: OccupancyMap | None
     ground_truth: GroundTruth | None
+    start_ns: int = 0
     published: list[tuple[str, int, Any]] = field(default_factory=list)
     dropped: dict[str, int] = field(default_factory=dict)
 
@@ -68,35 +68,31 @@ class ReplayResult:
 
 
 class GroundTruth:
-    """``/tracks_gt`` on the step grid: ``positions [S, G, 2]`` for steps ``first .. first + S - 1``."""
+    """``/tracks_gt`` per track key: detection stamps (sorted) and positions."""
 
-    def __init__(self, bag: Bag, grid: StepGrid, topic: str = TRACKS_GT_TOPIC) -> None:
-        keys: dict[tuple[str, int], int] = {}
-        cols, steps, points = [], [], []
+    def __init__(self, bag: Bag, topic: str = TRACKS_GT_TOPIC) -> None:
+        per_key: dict[tuple[str, int], list[tuple[int, float, float]]] = {}
         for m in bag.on(topic):
             update = track_update_from_markers(m.message)
             stamps = np.where(update.stamps_ns == 0, m.log_time_ns, update.stamps_ns)
-            cols += [keys.setdefault(k, len(keys)) for k in update.keys]
-            steps.append(grid.index(stamps))
-            points.append(update.positions)
-        self.columns = keys
-        if not cols:
-            self.first, self.positions = 0, np.full((0, 0, 2), np.nan)
-            return
-        step = np.concatenate(steps)
-        self.first = int(step.min())
-        self.positions = np.full((int(step.max()) - self.first + 1, len(keys), 2), np.nan)
-        self.positions[step - self.first, np.asarray(cols)] = np.concatenate(points)  # later stamps overwrite
+            for key, stamp, (x, y) in zip(update.keys, stamps.tolist(), update.positions.tolist()):
+                per_key.setdefault(key, []).append((stamp, x, y))
+        self.tracks: dict[tuple[str, int], tuple[np.ndarray, np.ndarray]] = {}
+        for key, rows in per_key.items():
+            arr = np.array(sorted(rows, key=lambda r: r[0]))  # stable: the later of equal stamps wins below
+            self.tracks[key] = (arr[:, 0].astype(np.int64), arr[:, 1:])
 
-    def future(self, keys: list[tuple[str, int]], t0_step: int) -> np.ndarray:
-        """``[T_PRED, P, 2]`` ground truth after ``t0_step`` (NaN where missing)."""
+    def future(self, keys: list[tuple[str, int]], t0_end_ns: int) -> np.ndarray:
+        """``[T_PRED, P, 2]``: per future step ending at ``t0_end_ns + (j + 1) * 0.4 s``, the latest truth in it (NaN if none)."""
+        ends = t0_end_ns + np.arange(1, T_PRED + 1, dtype=np.int64) * step_ns()
         out = np.full((T_PRED, len(keys), 2), np.nan)
-        cols = np.array([self.columns.get(k, -1) for k in keys], dtype=np.int64)
-        rows = np.arange(t0_step + 1, t0_step + 1 + T_PRED) - self.first
-        ok_rows = (rows >= 0) & (rows < len(self.positions))
-        ok_cols = cols >= 0
-        if ok_rows.any() and ok_cols.any():
-            out[np.ix_(ok_rows, ok_cols)] = self.positions[np.ix_(rows[ok_rows], cols[ok_cols])]
+        for p, key in enumerate(keys):
+            if key not in self.tracks:
+                continue
+            stamps, positions = self.tracks[key]
+            idx = np.searchsorted(stamps, ends, side="right") - 1
+            ok = (idx >= 0) & (stamps[np.maximum(idx, 0)] > ends - step_ns())
+            out[ok, p] = positions[idx[ok]]
         return out
 
 
@@ -106,7 +102,7 @@ def score(ticks: list[TickResult], truth: GroundTruth, k: int) -> ErrorTally:
     for t in ticks:
         if len(t.ids) == 0:
             continue
-        future = truth.future(t.keys, t.step)
+        future = truth.future(t.keys, t.stamp_ns)
         complete = np.isfinite(future).all(axis=(0, 2))
         if complete.any():
             ade, fde = min_ade_fde(t.paths[:, :, complete], future[:, complete], k=k)
@@ -131,7 +127,6 @@ def replay(
     callbacks = PredictorCallbacks(service, NODE_NAME)
     period = config.period_ns
     next_tick = tracks[0].log_time_ns + round(config.tick_delay_s * 1e9)
-    service.align(next_tick)
     next_diag = tracks[0].log_time_ns
     published: list[tuple[str, int, Any]] = []
     ticks: list[TickResult] = []
@@ -159,9 +154,9 @@ def replay(
     if out is not None:
         write_messages(out, published, {"source": f"stgnit-replay {Path(bag_path).name}"})
     k = min(SCORE_K, config.num_modes)
-    truth = GroundTruth(bag, service.grid) if bag.on(TRACKS_GT_TOPIC) else None
+    truth = GroundTruth(bag) if bag.on(TRACKS_GT_TOPIC) else None
     tally = score(ticks, truth, k) if truth is not None else ErrorTally()
-    return ReplayResult(ticks, tally, k, service.map, truth, published, dict(service.dropped))
+    return ReplayResult(ticks, tally, k, service.map, truth, bag.messages[0].log_time_ns, published, dict(service.dropped))
 
 
 def summary(result: ReplayResult, bag_name: str) -> str:
@@ -192,7 +187,7 @@ def draw_png(result: ReplayResult, path: Path | str, title: str = "") -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    tick = max(result.ticks, key=lambda t: (len(t.ids), -t.step), default=None)
+    tick = max(result.ticks, key=lambda t: (len(t.ids), -t.stamp_ns), default=None)
     fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
     if result.grid is not None:
         g = result.grid
@@ -201,7 +196,8 @@ def draw_png(result: ReplayResult, path: Path | str, title: str = "") -> None:
         ax.imshow(np.where(g.occupied, 0.25, 1.0), cmap="gray", vmin=0, vmax=1, origin="lower", extent=extent, interpolation="nearest")
     if tick is not None:
         _draw_tick(ax, tick, result.ground_truth)
-        ax.set_title(title or f"t = {tick.stamp_ns / 1e9:.1f} s: {len(tick.ids)} predicted of {len(tick.scene_ids)} tracks")
+        when = (tick.stamp_ns - result.start_ns) / 1e9
+        ax.set_title(title or f"{when:.1f} s into the bag: {len(tick.ids)} predicted of {len(tick.scene_ids)} tracks")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -234,7 +230,7 @@ def _draw_tick(ax: Any, tick: TickResult, truth: GroundTruth | None) -> None:
             xy = np.concatenate([hist[-1:, tick.predicted][:, p], tick.paths[k, :, p]])
             ax.plot(xy[:, 0], xy[:, 1], color="tab:orange", alpha=0.6**k, lw=1.5, label=label(f"prediction mode {k}"))
     if truth is not None and len(tick.ids):
-        fut = truth.future(tick.keys, tick.step)
+        fut = truth.future(tick.keys, tick.stamp_ns)
         for p in range(fut.shape[1]):
             ax.plot(fut[:, p, 0], fut[:, p, 1], ":", color="tab:green", lw=1.2, label=label("ground truth"))
     if len(tick.obstacles):

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from stgnit_ros.core.history import zero_filled_velocities
+from stgnit_ros.core.history import last_observed, zero_filled_velocities
 
 
 class ObservationCodes:
@@ -76,6 +76,8 @@ class SceneGraph:
         is_obstacle: ``[N]`` bool, static obstacle nodes.
         predict: ``[N]`` bool, nodes to predict (met the condition).
         last_position: ``[N, 2]`` position at t0 relative to ``origin`` (0 where unobserved).
+        last_velocity: ``[N, 2]`` displacement per step between the last two observed
+            positions (gap-aware, 0 for obstacles and single observations).
         origin: ``[2]`` world position subtracted from every coordinate.
         future: ``[T_pred, N, 2]`` relative ground truth (NaN where unknown) or None.
     """
@@ -85,6 +87,7 @@ class SceneGraph:
     is_obstacle: np.ndarray
     predict: np.ndarray
     last_position: np.ndarray
+    last_velocity: np.ndarray
     origin: np.ndarray
     future: np.ndarray | None = None
 
@@ -139,6 +142,8 @@ def build_scene(
     features = np.concatenate([pos, vel], axis=-1).astype(np.float32)
     codes = ObservationCodes.nodes(obs)
     n_ped = history.shape[1]
+    last_vel = np.zeros((n_ped + n_obs, 2), dtype=np.float32)
+    last_vel[:n_ped] = last_observed(history)[1]
     is_obstacle = np.zeros(n_ped + n_obs, dtype=bool)
     is_obstacle[n_ped:] = True
     pred = np.zeros(n_ped + n_obs, dtype=bool)
@@ -153,6 +158,7 @@ def build_scene(
         is_obstacle=is_obstacle,
         predict=pred,
         last_position=pos[-1].astype(np.float32),
+        last_velocity=last_vel,
         origin=np.asarray(origin, dtype=np.float64),
         future=fut,
     )
@@ -166,6 +172,7 @@ def permute_scene(scene: SceneGraph, order: np.ndarray) -> SceneGraph:
         is_obstacle=scene.is_obstacle[order],
         predict=scene.predict[order],
         last_position=scene.last_position[order],
+        last_velocity=scene.last_velocity[order],
         origin=scene.origin,
         future=None if scene.future is None else scene.future[:, order],
     )
@@ -179,7 +186,7 @@ class GraphBatch:
         features: ``[B, T, N, 4]``; codes: ``[B, T, N, 4]``.
         node_mask: ``[B, N]`` bool, real nodes (False = padding).
         is_obstacle: ``[B, N]`` bool; predict: ``[B, N]`` bool.
-        last_position: ``[B, N, 2]``.
+        last_position: ``[B, N, 2]``; last_velocity: ``[B, N, 2]``.
         future: ``[B, T_pred, N, 2]`` (0 where unknown) and future_mask ``[B, N]``
             (complete ground truth and predicted), or None.
     """
@@ -190,6 +197,7 @@ class GraphBatch:
     is_obstacle: torch.Tensor
     predict: torch.Tensor
     last_position: torch.Tensor
+    last_velocity: torch.Tensor
     future: torch.Tensor | None = None
     future_mask: torch.Tensor | None = None
 
@@ -208,6 +216,7 @@ def collate(scenes: list[SceneGraph]) -> GraphBatch:
     is_obst = np.zeros((b, n_max), dtype=bool)
     predict = np.zeros((b, n_max), dtype=bool)
     last = np.zeros((b, n_max, 2), dtype=np.float32)
+    last_vel = np.zeros((b, n_max, 2), dtype=np.float32)
     has_future = all(s.future is not None for s in scenes)
     if has_future:
         t_pred = scenes[0].future.shape[0]
@@ -221,6 +230,7 @@ def collate(scenes: list[SceneGraph]) -> GraphBatch:
         is_obst[i, :n] = s.is_obstacle
         predict[i, :n] = s.predict
         last[i, :n] = s.last_position
+        last_vel[i, :n] = s.last_velocity
         if has_future:
             complete = np.isfinite(s.future).all(axis=(0, 2))
             fut[i, :, :n] = np.nan_to_num(s.future)
@@ -232,6 +242,7 @@ def collate(scenes: list[SceneGraph]) -> GraphBatch:
         is_obstacle=torch.from_numpy(is_obst),
         predict=torch.from_numpy(predict),
         last_position=torch.from_numpy(last),
+        last_velocity=torch.from_numpy(last_vel),
         future=torch.from_numpy(fut) if has_future else None,
         future_mask=torch.from_numpy(fut_mask) if has_future else None,
     )

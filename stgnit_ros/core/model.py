@@ -21,6 +21,9 @@ Data flow for a batch (B scenes, T = T_obs steps, N nodes, C = n_en):
 Our addition (``decoder_skip``): the decoder also receives the last hidden
 state of ``GRU_vf`` of its node, so the motion state reaches the decoder without
 passing only through the 9-channel graph path (faster to train on a CPU budget).
+Optional (``velocity_prior``): the decoded displacements are offsets from the
+track's last (gap-aware) velocity, so an untrained decoder starts at constant
+velocity and learns the corrections.
 """
 
 from __future__ import annotations
@@ -186,6 +189,8 @@ class STGNIT(nn.Module):
             dec = torch.cat([dec, h_last.unsqueeze(1).expand(-1, cfg.t_pred, -1)], dim=-1)
         out, _ = self.BiGRU(dec)
         disp = self.MLP(out).reshape(b, n, cfg.t_pred, cfg.num_modes, 2)
+        if cfg.velocity_prior:
+            disp = disp + batch.last_velocity[:, :, None, None, :]
         paths = torch.cumsum(disp, dim=2) + batch.last_position[:, :, None, None, :]
         return paths.permute(0, 3, 2, 1, 4)  # [B, K, T_pred, N, 2]
 

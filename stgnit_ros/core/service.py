@@ -5,14 +5,14 @@ replay (``bags/replay.py``) both drive: ``ingest_tracks`` with the observations
 of one tracker message, ``ingest_map`` with a grid, and ``tick(now)`` once per
 timer period, which returns the predictions of that step.
 
-Time grid. Steps are ``STEP_S`` (0.4 s) long and aligned to the timer: a tick at
-time ``tau`` predicts the step that ends at ``tau - tick_delay_s`` (detections
-that arrive up to ``tick_delay_s`` late still count at t0). Step ``k`` covers
-``(end(k) - 0.4 s, end(k)]``; a track is observed at a step if a detection
-stamped inside it arrived (the latest stamp wins). The grid is anchored at the
-first tick and re-anchored (buffered observations re-binned from their stamps)
-whenever a tick falls off the grid, which happens once after a sim-time clock
-starts. A clock that goes backwards clears everything.
+Time grid. Steps are ``STEP_S`` (0.4 s) long and end at the ticks: a tick at
+time ``tau`` predicts with the 8 steps ending at ``tau - tick_delay_s`` (so
+detections that arrive up to ``tick_delay_s`` late still count at t0); step
+``j`` covers ``(end_j - 0.4 s, end_j]``. A track is observed at a step if a
+detection stamped inside it arrived (the latest stamp wins). The buffers keep
+raw stamped detections and bin them at each tick, so the grid follows the
+timer exactly whatever its phase (a sim-time timer only shows its phase when
+it first fires). A clock that goes backwards clears everything.
 
 Every observation or message that is not used is counted by reason
 (:attr:`PredictionService.dropped` for bad input, :attr:`PredictionService.skipped`
@@ -39,17 +39,14 @@ from stgnit_ros.core.predictor import TwoPassPredictor
 
 #: A bad-input warning of one reason is logged at most this often (seconds of the service clock).
 WARN_THROTTLE_S = 10.0
-#: Ring length of the per-track buffers, in steps: the 8 history steps plus room for
-#: observations stamped after the last tick (they belong to later steps).
-RING_STEPS = T_OBS + 8
+#: Detections kept per track: the full 3.2 s history of a tracker of up to 80 Hz.
+RING_SIZE = 256
 #: Largest accepted track id (ids must fit an int32 marker id and a uint32 point field).
 MAX_TRACK_ID = 2**31 - 1
 #: Namespace selector meaning "every namespace".
 ALL_NAMESPACES = "*"
 #: Latency samples kept for the p50/p99 figures.
 LATENCY_WINDOW = 200
-#: A tick within this much of a step boundary counts as on the grid.
-GRID_TOLERANCE_NS = 1_000_000
 
 _EMPTY = np.iinfo(np.int64).min
 
@@ -69,7 +66,7 @@ def _param(default: Any, description: str, lo: float | None = None, hi: float | 
 class ServiceConfig:
     """Settings of the predictor node; one field per ROS parameter (``config/predictor.yaml``)."""
 
-    rate_hz: float = _param(2.5, "prediction rate; 2.5 / rate_hz must be a whole number of 0.4 s steps (2.5, 1.25, 0.833...)", 0.1, 2.5)
+    rate_hz: float = _param(2.5, "prediction rate (Hz); each tick predicts with the 0.4 s steps that end at it", 0.1, 10.0)
     model_path: str = _param("", "checkpoint to load; empty = the shipped weights stgnit_ros/weights/stgnit_all.pt")
     device: str = _param("cpu", "torch device, e.g. cpu or cuda")
     num_modes: int = _param(3, "predicted modes published per track (at most the model's modes)", 1, 20)
@@ -82,7 +79,7 @@ class ServiceConfig:
     max_tracks: int = _param(500, "tracks held at most; beyond it the longest-unseen are forgotten", 1, 100000)
     track_namespaces: list[str] = _param([ALL_NAMESPACES], "marker namespaces that carry pedestrians; '*' = all")
     torch_threads: int = _param(1, "torch CPU threads", 1, 64)
-    tick_delay_s: float = _param(0.1, "each tick predicts the step that ended this long (s) before it, so late detections count", 0.0, 0.4)
+    tick_delay_s: float = _param(0.1, "ticks predict with the steps that ended this long (s) before them: late detections count", 0.0, 0.4)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -90,20 +87,13 @@ class ServiceConfig:
             value = getattr(self, f.name)
             if bounds is not None and not (bounds[0] <= value <= bounds[1]):
                 raise ValueError(f"{f.name} = {value} is outside [{bounds[0]}, {bounds[1]}]")
-        steps = round(1.0 / (self.rate_hz * STEP_S))
-        if abs(steps * STEP_S * self.rate_hz - 1.0) > 1e-6:
-            raise ValueError(f"rate_hz = {self.rate_hz}: the period must be a whole number of {STEP_S} s steps (2.5, 1.25, 0.8333, ...)")
         if not self.track_namespaces:
             raise ValueError(f"track_namespaces is empty: use ['{ALL_NAMESPACES}'] for all namespaces")
 
     @property
     def period_ns(self) -> int:
-        """Timer period in nanoseconds (a whole number of steps)."""
-        return round(1.0 / (self.rate_hz * STEP_S)) * step_ns()
-
-    @property
-    def all_namespaces(self) -> bool:
-        return ALL_NAMESPACES in self.track_namespaces
+        """Timer period in nanoseconds."""
+        return round(1e9 / self.rate_hz)
 
     def resolved_model_path(self) -> Path:
         """``model_path``, or the shipped default when empty."""
@@ -183,46 +173,21 @@ class TrackUpdate:
         )
 
 
-class StepGrid:
-    """The 0.4 s step grid: step ``k`` covers ``(end(k) - step, end(k)]``."""
-
-    def __init__(self, offset_ns: int = 0, length_ns: int | None = None) -> None:
-        self.length_ns = length_ns or step_ns()
-        self.offset_ns = int(offset_ns) % self.length_ns
-
-    def index(self, stamps_ns: np.ndarray | int) -> np.ndarray:
-        """Step index of each stamp (int64, same shape)."""
-        return -((self.offset_ns - np.asarray(stamps_ns, dtype=np.int64)) // self.length_ns)
-
-    def end(self, k: int) -> int:
-        """End time (ns) of step ``k``."""
-        return self.offset_ns + int(k) * self.length_ns
-
-    def on_grid(self, t_ns: int) -> bool:
-        r = (int(t_ns) - self.offset_ns) % self.length_ns
-        return min(r, self.length_ns - r) <= GRID_TOLERANCE_NS
-
-
 class TrackBuffers:
-    """Per-track ring buffers of the latest observation per step, fixed capacity.
-
-    Slot ``s`` holds one track; ring position ``k % RING_STEPS`` holds its
-    observation of step ``k`` (``steps[s, r] == k``), with the detection stamp, so
-    observations can be re-binned when the grid moves.
+    """Per-track rings of the latest ``RING_SIZE`` detections (stamp + position), fixed capacity.
 
     Attributes:
-        positions: ``[C, R, 2]``; steps, stamps: ``[C, R]`` int64 (``steps`` is
-            ``_EMPTY`` where nothing is held).
+        positions: ``[C, RING_SIZE, 2]``; stamps: ``[C, RING_SIZE]`` int64 (``_EMPTY`` = none).
+        head: ``[C]`` detections written per slot (the ring position is ``head % RING_SIZE``).
         last_stamp: ``[C]`` latest accepted stamp per slot.
-        ids: ``[C]`` track id; ns_index: ``[C]`` index into ``namespaces``.
-        in_use: ``[C]`` bool.
+        ids: ``[C]`` track id; ns_index: ``[C]`` index into ``namespaces``; in_use: ``[C]`` bool.
     """
 
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity
-        self.positions = np.full((capacity, RING_STEPS, 2), np.nan)
-        self.steps = np.full((capacity, RING_STEPS), _EMPTY, dtype=np.int64)
-        self.stamps = np.zeros((capacity, RING_STEPS), dtype=np.int64)
+        self.positions = np.full((capacity, RING_SIZE, 2), np.nan)
+        self.stamps = np.full((capacity, RING_SIZE), _EMPTY, dtype=np.int64)
+        self.head = np.zeros(capacity, dtype=np.int64)
         self.last_stamp = np.full(capacity, _EMPTY, dtype=np.int64)
         self.ids = np.zeros(capacity, dtype=np.int64)
         self.ns_index = np.zeros(capacity, dtype=np.int64)
@@ -242,14 +207,14 @@ class TrackBuffers:
         return np.array([self._slot_of.get(k, -1) for k in keys], dtype=np.int64)
 
     def create(self, keys: list[TrackKey]) -> np.ndarray:
-        """New slots for ``keys`` (not held, distinct, at most the free capacity)."""
+        """New slots for ``keys`` (not held, distinct); as many as there are free slots."""
         free = np.flatnonzero(~self.in_use)[: len(keys)]
         for slot, key in zip(free, keys):
-            ns = self._ns_lookup.setdefault(key[0], len(self._ns_lookup))
-            if ns == len(self.namespaces):
+            if key[0] not in self._ns_lookup:
+                self._ns_lookup[key[0]] = len(self.namespaces)
                 self.namespaces.append(key[0])
             self._slot_of[key] = int(slot)
-            self.ns_index[slot] = ns
+            self.ns_index[slot] = self._ns_lookup[key[0]]
             self.ids[slot] = key[1]
         self.in_use[free] = True
         return free
@@ -260,46 +225,32 @@ class TrackBuffers:
             del self._slot_of[self.key(slot)]
         self.in_use[slots] = False
         self.positions[slots] = np.nan
-        self.steps[slots] = _EMPTY
+        self.stamps[slots] = _EMPTY
+        self.head[slots] = 0
         self.last_stamp[slots] = _EMPTY
 
     def clear(self) -> None:
         self.release(np.flatnonzero(self.in_use))
 
-    def observe(self, slots: np.ndarray, steps: np.ndarray, stamps: np.ndarray, positions: np.ndarray) -> None:
-        """Store observations (distinct ``slots [N]``, stamps not older than the slot's last)."""
-        ring = steps % RING_STEPS
+    def observe(self, slots: np.ndarray, stamps: np.ndarray, positions: np.ndarray) -> None:
+        """Append one detection to each of the distinct ``slots [N]`` (``stamps [N]``, ``positions [N, 2]``)."""
+        ring = self.head[slots] % RING_SIZE
         self.positions[slots, ring] = positions
-        self.steps[slots, ring] = steps
         self.stamps[slots, ring] = stamps
+        self.head[slots] += 1
         self.last_stamp[slots] = np.maximum(self.last_stamp[slots], stamps)
 
-    def history(self, slots: np.ndarray, t0_step: int) -> np.ndarray:
-        """``[T_OBS, N, 2]`` history of ``slots`` for the window ending at step ``t0_step`` (NaN gaps)."""
-        wanted = np.arange(t0_step - T_OBS + 1, t0_step + 1)
-        ring = wanted % RING_STEPS
-        held = self.steps[slots][:, ring] == wanted[None, :]  # [N, T]
-        hist = np.where(held[..., None], self.positions[slots][:, ring], np.nan)
+    def history(self, slots: np.ndarray, t0_end_ns: int, step_length_ns: int) -> np.ndarray:
+        """``[T_OBS, N, 2]``: per step ending at ``t0_end_ns - (T_OBS - 1 - j) * step``, the latest detection in it (NaN if none)."""
+        stamps = self.stamps[slots]  # [N, R]
+        back = (int(t0_end_ns) - stamps) // step_length_ns  # 0 = the t0 step
+        step = np.where((stamps != _EMPTY) & (stamps <= t0_end_ns) & (back < T_OBS), T_OBS - 1 - back, -1)
+        cand = np.where(step[:, None, :] == np.arange(T_OBS)[None, :, None], stamps[:, None, :], _EMPTY)  # [N, T, R]
+        best = cand.argmax(axis=-1)  # [N, T]
+        has = np.take_along_axis(cand, best[..., None], axis=-1)[..., 0] != _EMPTY
+        hist = np.take_along_axis(self.positions[slots], best[..., None], axis=1)  # [N, T, 2]
+        hist[~has] = np.nan
         return hist.transpose(1, 0, 2)
-
-    def rebin(self, grid: StepGrid) -> None:
-        """Move every held observation to its step on ``grid`` (latest stamp wins a step)."""
-        slot, ring = np.nonzero(self.steps != _EMPTY)
-        if len(slot) == 0:
-            return
-        stamps = self.stamps[slot, ring]
-        positions = self.positions[slot, ring]
-        steps = grid.index(stamps)
-        order = np.lexsort((stamps, steps, slot))
-        slot, steps, stamps, positions = slot[order], steps[order], stamps[order], positions[order]
-        last = np.ones(len(slot), dtype=bool)
-        last[:-1] = (slot[1:] != slot[:-1]) | (steps[1:] != steps[:-1])
-        self.steps[:] = _EMPTY
-        self.positions[:] = np.nan
-        ring = steps[last] % RING_STEPS
-        self.positions[slot[last], ring] = positions[last]
-        self.steps[slot[last], ring] = steps[last]
-        self.stamps[slot[last], ring] = stamps[last]
 
 
 @dataclass
@@ -309,7 +260,6 @@ class TickResult:
     Attributes:
         stamp_ns: prediction time: the end of the t0 step; future step ``j`` is at
             ``stamp_ns + (j + 1) * 0.4 s``.
-        step: grid index of the t0 step.
         frame_id: frame of the tracks (and of the paths).
         ids: ``[P]`` int64 ids of the predicted tracks; namespaces: ``[P]`` their
             marker namespaces (object array of str).
@@ -324,7 +274,6 @@ class TickResult:
     """
 
     stamp_ns: int
-    step: int
     frame_id: str
     ids: np.ndarray
     namespaces: np.ndarray
@@ -385,7 +334,7 @@ class PredictionService:
         self.predictor = predictor
         self.log = log or _python_log
         self.buffers = TrackBuffers(config.max_tracks)
-        self.grid = StepGrid()
+        self.step_ns = step_ns()
         self.tracks_frame: str | None = None
         self.map: OccupancyMap | None = None
         self.obstacle_nodes: ObstacleNodes | None = None
@@ -395,7 +344,6 @@ class PredictionService:
         self.ticks = 0
         self.latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self.last_result: TickResult | None = None
-        self._aligned = False
         self._last_tick_ns: int | None = None
         self._last_receive_ns: int | None = None
         self._published_ids = np.zeros(0, dtype=np.int64)
@@ -453,14 +401,7 @@ class PredictionService:
         self._published_ids = np.zeros(0, dtype=np.int64)
         self._last_tick_ns = None
         self._last_receive_ns = None
-        self._aligned = False
         return True
-
-    def align(self, tick_ns: int) -> None:
-        """Put the step boundaries at ``tick_ns - tick_delay_s`` (+ whole steps); re-bin what is held."""
-        self.grid = StepGrid(int(tick_ns) - self._delay_ns)
-        self.buffers.rebin(self.grid)
-        self._aligned = True
 
     # --- input ------------------------------------------------------------------
 
@@ -484,7 +425,8 @@ class PredictionService:
             gone = [s for s in np.flatnonzero(self.buffers.in_use) if self.buffers.key(s) not in observed]
             self.buffers.release(np.asarray(gone, dtype=np.int64))
         ended = self.buffers.find([k for k in update.ended if k not in observed])
-        self.skipped["delete_unknown_track"] += int((ended < 0).sum())
+        if (ended < 0).any():
+            self.skipped["delete_unknown_track"] += int((ended < 0).sum())
         self.buffers.release(ended[ended >= 0])
         if self.buffers.in_use.sum() == 0:
             self.tracks_frame = None
@@ -506,14 +448,14 @@ class PredictionService:
         if self.tracks_frame is None:
             named = frames[frames != ""]
             self.tracks_frame = str(named[0]) if len(named) else None
-        window_ns = (T_OBS + 1) * self.grid.length_ns + self._delay_ns
+        window_ns = (T_OBS + 1) * self.step_ns + self._delay_ns
         checks = [
             ("non_finite_position", ~np.isfinite(positions).all(axis=1), "NaN or inf position"),
             ("id_out_of_range", (ids < 0) | (ids > MAX_TRACK_ID), f"track id outside [0, {MAX_TRACK_ID}]"),
             ("empty_frame_id", frames == "", "marker without header.frame_id"),
             ("frame_mismatch", frames != self.tracks_frame, f"tracks must all be in frame '{self.tracks_frame}' (no tf2)"),
             ("stamp_too_old", stamps < receive_ns - window_ns, "stamp older than the history window"),
-            ("stamp_in_future", stamps > receive_ns + self.grid.length_ns, "stamp ahead of the clock (use_sim_time mismatch?)"),
+            ("stamp_in_future", stamps > receive_ns + self.step_ns, "stamp ahead of the clock (use_sim_time mismatch?)"),
         ]
         ok = np.ones(n, dtype=bool)
         for reason, bad, detail in checks:
@@ -532,7 +474,7 @@ class PredictionService:
             slots[new] = self._create_slots([keys[i] for i in new], receive_ns)
         use = ~late & (slots >= 0)
         idx = keep[use]
-        self.buffers.observe(slots[use], self.grid.index(stamps[idx]), stamps[idx], positions[idx])
+        self.buffers.observe(slots[use], stamps[idx], positions[idx])
 
     def _create_slots(self, keys: list[TrackKey], now_ns: int) -> np.ndarray:
         """Slots for new tracks; evicts the longest-unseen when full. -1 where none is left."""
@@ -553,26 +495,21 @@ class PredictionService:
     # --- tick -------------------------------------------------------------------
 
     def tick(self, now_ns: int) -> TickResult:
-        """Predict the step that ended at ``now_ns - tick_delay_s`` (``now_ns``: the timer's time)."""
+        """Predict with the steps that end at ``now_ns - tick_delay_s`` (``now_ns``: the timer's scheduled time)."""
         now_ns = int(now_ns)
         self._clock_jumped_back(now_ns, self._last_tick_ns, "timer")
         self._last_tick_ns = now_ns
-        t_end = now_ns - self._delay_ns
-        if not self._aligned or not self.grid.on_grid(t_end):
-            if self._aligned:
-                self.log(logging.INFO, "timer moved off the step grid: re-aligning the grid to it")
-            self.align(now_ns)
-        k = int(self.grid.index(t_end))
-        stamp_ns = self.grid.end(k)
+        stamp_ns = now_ns - self._delay_ns
         buf = self.buffers
         stale = buf.in_use & (stamp_ns - buf.last_stamp >= round(self.config.stale_timeout_s * 1e9))
-        self.skipped["stale_track"] += int(stale.sum())
+        if stale.any():
+            self.skipped["stale_track"] += int(stale.sum())
         buf.release(np.flatnonzero(stale))
         if not buf.in_use.any():
             self.tracks_frame = None
         slots = np.flatnonzero(buf.in_use)
         slots = slots[np.lexsort((buf.ns_index[slots], buf.ids[slots]))]
-        history = buf.history(slots, k)
+        history = buf.history(slots, stamp_ns, self.step_ns)
         in_window = observed_mask(history).any(axis=0)
         slots, history = slots[in_window], history[:, in_window]
         nodes = self._usable_obstacle_nodes(now_ns)
@@ -580,14 +517,13 @@ class PredictionService:
         predicted = pred.predicted
         p_slots = slots[predicted]
         ids = buf.ids[p_slots]
-        namespaces = np.asarray(buf.namespaces + [""], dtype=object)[buf.ns_index[slots]]
+        namespaces = np.asarray(buf.namespaces, dtype=object)[buf.ns_index[slots]]
         self._check_duplicate_ids(ids, now_ns)
         withdrawn = np.setdiff1d(self._published_ids, ids)
         self._published_ids = np.unique(ids)
         self.ticks += 1
         result = TickResult(
             stamp_ns=stamp_ns,
-            step=k,
             frame_id=self.tracks_frame or "",
             ids=ids,
             namespaces=namespaces[predicted],

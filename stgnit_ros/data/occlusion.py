@@ -302,6 +302,48 @@ def sensor_visibility(
     return Visibility(obs, out_of_range, out_of_fov, by_peds, by_map, by_any, visible)
 
 
+def edge_sensor(
+    positions: np.ndarray, grid: OccupancyMap | None, range_m: float = 20.0, fov_deg: float = 360.0, sample_every: int = 5
+) -> Sensor:
+    """A sensor at the scene's edge that the map hides the least from.
+
+    Candidates: the middles of the four sides of the positions' (``[S, P, 2]``)
+    bounding box, each facing the box centre and moved towards it in 0.1 m
+    steps while it lies in an occupied cell. The one with the most
+    observations (every ``sample_every``-th step) in range, in view and not
+    hidden by the map wins; ties go to the first (low y, high x, high y, low x).
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    pts = positions.reshape(-1, 2)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) == 0:
+        raise ValueError("no observed positions: cannot place a sensor")
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre = (lo + hi) / 2
+    sides = [np.array([centre[0], lo[1]]), np.array([hi[0], centre[1]]), np.array([centre[0], hi[1]]), np.array([lo[0], centre[1]])]
+    sample = positions[::sample_every]
+    best, best_seen = None, -1
+    for pos in sides:
+        toward = centre - pos
+        length = float(np.hypot(*toward))
+        unit = toward / length if length > 0 else np.zeros(2)
+        if grid is not None:
+            for _ in range(int(length / 0.1)):
+                if not grid.contains_occupied(pos[None])[0]:
+                    break
+                pos = pos + 0.1 * unit
+            if grid.contains_occupied(pos[None])[0]:
+                continue
+        sensor = Sensor(round(float(pos[0]), 3), round(float(pos[1]), 3), float(np.arctan2(unit[1], unit[0])), range_m, fov_deg)
+        vis = sensor_visibility(sample, sensor, 0.0, grid)
+        seen = int(vis.visible.sum())
+        if seen > best_seen:
+            best, best_seen = sensor, seen
+    if best is None:
+        raise ValueError("every candidate sensor position at the scene edge lies in an occupied cell; give --sensor X,Y,YAW_DEG")
+    return best
+
+
 def random_removal(observed: np.ndarray, share: float, seed: int) -> np.ndarray:
     """``[S, P]`` bool: each observed entry of ``observed`` ``[S, P]`` removed with probability ``share``.
 

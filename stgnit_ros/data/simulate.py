@@ -188,8 +188,20 @@ def make_layout(name: str, rng: np.random.Generator, area: tuple[float, float, f
         door_y = cy + rng.uniform(-0.25, 0.25) * h
         door_w = rng.uniform(1.6, 2.4)
         t = 0.3
-        obstacles.append(Obstacle(np.array([[wall_x, y0 - 1], [wall_x + t, y0 - 1], [wall_x + t, door_y - door_w / 2], [wall_x, door_y - door_w / 2]]), 2.5, "wall"))
-        obstacles.append(Obstacle(np.array([[wall_x, door_y + door_w / 2], [wall_x + t, door_y + door_w / 2], [wall_x + t, y1 + 1], [wall_x, y1 + 1]]), 2.5, "wall"))
+        obstacles.append(
+            Obstacle(
+                np.array([[wall_x, y0 - 1], [wall_x + t, y0 - 1], [wall_x + t, door_y - door_w / 2], [wall_x, door_y - door_w / 2]]),
+                2.5,
+                "wall",
+            )
+        )
+        obstacles.append(
+            Obstacle(
+                np.array([[wall_x, door_y + door_w / 2], [wall_x + t, door_y + door_w / 2], [wall_x + t, y1 + 1], [wall_x, y1 + 1]]),
+                2.5,
+                "wall",
+            )
+        )
         side = 1 if door_y < cy else -1
         obstacles.append(_column(rng, np.array([x0 + rng.uniform(0.25, 0.35) * w, cy + side * rng.uniform(0.1, 0.25) * h])))
     elif name == "kiosk":
@@ -308,11 +320,13 @@ def simulate_scene(config: SceneConfig) -> SimulatedScene:
                 journey = jps.JourneyDescription([stage])
                 first = stage
             jid = sim.add_journey(journey)
-            agent = sim.add_agent(
-                jps.CollisionFreeSpeedModelAgentParameters(
-                    position=start, journey_id=jid, stage_id=first, desired_speed=speed, radius=config.body_radius
-                )
+            params = jps.CollisionFreeSpeedModelAgentParameters(
+                position=start, journey_id=jid, stage_id=first, desired_speed=speed, radius=config.body_radius
             )
+            try:
+                agent = sim.add_agent(params)
+            except RuntimeError:  # JuPedSim refuses a start too close to a wall or another body: skip this arrival
+                continue
             our_id[agent] = next_id
             heights[next_id] = height
             next_id += 1
@@ -406,7 +420,12 @@ class LidarModel:
         r = rng3[a_idx, b_idx]
         horiz = r * cos_el[b_idx]
         pts = np.stack(
-            [horiz * self.dirs[a_idx, 0], horiz * self.dirs[a_idx, 1], horiz * self.tan_el[b_idx], np.take(self.INTENSITY, kind[a_idx, b_idx])],
+            [
+                horiz * self.dirs[a_idx, 0],
+                horiz * self.dirs[a_idx, 1],
+                horiz * self.tan_el[b_idx],
+                np.take(self.INTENSITY, kind[a_idx, b_idx]),
+            ],
             axis=1,
         ).astype(np.float32)
         person = first[a_idx, b_idx] - len(self.seg_heights)
@@ -435,7 +454,9 @@ def _r3(v: float) -> float:
     return round(float(v), 3)
 
 
-def write_stcrowd(scene: SimulatedScene, root: Path | str, sequence: int = 1, lidar: LidarConfig | None = None, split: str = "train") -> Path:
+def write_stcrowd(
+    scene: SimulatedScene, root: Path | str, sequence: int = 1, lidar: LidarConfig | None = None, split: str = "train"
+) -> Path:
     """Write one scene as STCrowd sequence ``sequence`` under ``root``; returns the ``anno`` file.
 
     ``split.json`` is created or extended (``split`` part). Deterministic bytes

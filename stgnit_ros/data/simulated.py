@@ -129,7 +129,13 @@ def simulate_and_read(
 
 
 def _cache_key(scene: SceneConfig, config: SimulatedConfig) -> str:
-    spec = {"scene": asdict(scene), "lidar": asdict(config.lidar), "grid": asdict(config.grid), "occlusion": config.occlusion.to_dict(), "v": 1}
+    spec = {
+        "scene": asdict(scene),
+        "lidar": asdict(config.lidar),
+        "grid": asdict(config.grid),
+        "occlusion": config.occlusion.to_dict(),
+        "v": 1,
+    }
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 

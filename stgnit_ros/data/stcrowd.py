@@ -355,7 +355,9 @@ def ground_level(z_histogram: np.ndarray, edges: np.ndarray, dense_share: float)
     return float((centres * z_histogram[lo:hi]).sum() / z_histogram[lo:hi].sum())
 
 
-def build_grid(root: Path | str, seq: StcrowdSequence, config: GridConfig | None = None, frame_id: str = "") -> tuple[OccupancyMap, GridReport]:
+def build_grid(
+    root: Path | str, seq: StcrowdSequence, config: GridConfig | None = None, frame_id: str = ""
+) -> tuple[OccupancyMap, GridReport]:
     """The static-obstacle grid of a sequence from its LiDAR frames (see the module doc).
 
     Frames whose ``.bin`` is missing are skipped with a warning; with no frame
@@ -372,7 +374,7 @@ def build_grid(root: Path | str, seq: StcrowdSequence, config: GridConfig | None
             missing.append(k)
         else:
             files.append((k, found))
-    if missing:
+    if missing and files:
         warnings.warn(
             f"{seq.path}: {len(missing)} of {len(seq.frame_names)} frames have no .bin under {root} "
             f"(first: frames[{missing[0]}] {seq.frame_names[missing[0]]!r}); the map is built from the {len(files)} that exist",
@@ -380,7 +382,8 @@ def build_grid(root: Path | str, seq: StcrowdSequence, config: GridConfig | None
         )
     occupied = np.zeros((int(shape[1]), int(shape[0])), dtype=bool)
     if not files:
-        warnings.warn(f"{seq.path}: no LiDAR frames found; the map has no obstacles", stacklevel=2)
+        first = f" (first: frames[0] {seq.frame_names[0]!r})" if seq.frame_names else ""
+        warnings.warn(f"{seq.path}: no LiDAR frames found under {root}{first}; the map has no obstacles", stacklevel=2)
         return OccupancyMap(occupied, config.resolution, lo, frame_id), GridReport(0, missing, None, 0)
 
     edges = np.arange(-20.0, 20.0 + config.ground_bin / 2, config.ground_bin)

@@ -156,11 +156,8 @@ class PredictorNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(MarkerArray, "tracks", self._on_tracks, TRACKS_QOS)
         self.create_subscription(OccupancyGrid, "map", self._on_map, MAP_QOS)
-        now = self._now_ns()
         self.timer = self.create_timer(self.period_ns * 1e-9, self._on_tick)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics)
-        if now > 0:  # the clock runs (not sim time waiting for /clock): align the grid to the first tick now
-            service.align(now + self.period_ns)
         self.get_logger().info(
             f"predicting at {config.rate_hz} Hz with {config.resolved_model_path()} on {config.device}; "
             f"subscribed to '{self.resolve_topic_name('tracks')}' and '{self.resolve_topic_name('map')}'"

@@ -30,6 +30,9 @@ from stgnit_ros.core.predictor import Prediction, TwoPassPredictor
 from stgnit_ros.data.eth_ucy import CONDITIONS, SCENES, Window, default_data_root, load_split, load_test_recordings, windows
 from stgnit_ros.weights import weights_dir
 
+#: The simulated test scenes (``--dataset sim``): their own weights ``stgnit_sim.pt``.
+SIM_SCENE = "sim"
+SCENE_ORDER = [*SCENES, SIM_SCENE]
 MODELS = ("stgnit", "cvm", "cvm3", "stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu")
 ABLATION_CONDITIONS = ("f", "p")
 LABELS = {
@@ -96,17 +99,27 @@ def _stgnit_predictions(predictor: TwoPassPredictor, ws: list[Window], use_obsta
     return predictor.predict_many([w.history for w in ws], nodes, [w.predict for w in ws], use_obstacles=use_obstacles)
 
 
+def scene_recordings(scene: str, data_root: Path, sim_cache: Path | None = None) -> tuple[list, list]:
+    """``(test recordings, training recordings)`` of a test scene; ``sim`` = the simulated test scenes."""
+    if scene == SIM_SCENE:
+        from stgnit_ros.data.simulated import load_simulated
+
+        return load_simulated("test", cache_dir=sim_cache), load_simulated("train", cache_dir=sim_cache)
+    return load_test_recordings(data_root, scene), load_split(data_root, scene, "train")
+
+
 def evaluate_scene(
     scene: str,
     data_root: Path,
     weights: Path,
     max_windows: int | None,
     progress: bool,
+    sim_cache: Path | None = None,
 ) -> tuple[SceneTally, dict[str, Any]]:
     """Evaluate every model available for ``scene`` under every condition."""
     tally = SceneTally()
-    recs = load_test_recordings(data_root, scene)
-    train_ws = [w for r in load_split(data_root, scene, "train") for w in windows(r, "p")]
+    recs, train_recs = scene_recordings(scene, data_root, sim_cache)
+    train_ws = [w for r in train_recs for w in windows(r, "p")]
     angle = fit_fan_angle([w.history for w in train_ws], [w.future for w in train_ws], [w.scored for w in train_ws])
     predictors: dict[str, TwoPassPredictor] = {}
     for model in ("stgnit", "stgnit_wo_code", "stgnit_wo_clu"):
@@ -228,7 +241,7 @@ def build_results(tallies: dict[str, SceneTally]) -> dict[str, Any]:
 
 def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
     """Markdown tables: Table 1, ablations, obstacle shares, goals."""
-    scenes = [s for s in [*SCENES, "avg"] if any(s in res["models"].get(m, {}).get(c, {}) for m in MODELS for c in CONDITIONS)]
+    scenes = [s for s in [*SCENE_ORDER, "avg"] if any(s in res["models"].get(m, {}).get(c, {}) for m in MODELS for c in CONDITIONS)]
     lines = ["# STGN-IT on ETH/UCY (leave-one-scene-out)", ""]
     lines.append(
         "minADE_3/minFDE_3 in metres (pedestrians scored); avg = plain mean of the five scenes. "
@@ -244,8 +257,8 @@ def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
     inc = res.get("incomplete", {})
     if inc:
         lines += ["", "Scored pedestrians with an incomplete history (STGN-IT rows):", ""]
-        lines += ["| condition | " + " | ".join(s for s in SCENES if any(s in inc.get(c, {}) for c in CONDITIONS)) + " |"]
-        present = [s for s in SCENES if any(s in inc.get(c, {}) for c in CONDITIONS)]
+        present = [s for s in SCENE_ORDER if any(s in inc.get(c, {}) for c in CONDITIONS)]
+        lines += ["| condition | " + " | ".join(present) + " |"]
         lines += ["|---|" + "---|" * len(present)]
         for c in CONDITIONS:
             lines.append(f"| {c} | " + " | ".join(str(inc.get(c, {}).get(s, "n/a")) for s in present) + " |")
@@ -256,7 +269,7 @@ def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
         "",
     ]
     lines += ["| scene | model | f | p | p-c |", "|---|---|---|---|---|"]
-    for scene in [s for s in SCENES if s in scenes]:
+    for scene in [s for s in SCENE_ORDER if s in scenes]:
         for model in ("cvm", "cvm3"):
             cells = [_fmt(res["k1"].get(model, {}).get(c, {}).get(scene)) for c in CONDITIONS]
             lines.append(f"| {scene} | {LABELS[model]} K=1 | " + " | ".join(cells) + " |")
@@ -285,11 +298,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--weights", type=Path, default=None, help="folder of <model>_<scene>.pt (default: shipped weights)")
     parser.add_argument("--scenes", nargs="+", choices=list(SCENES), default=list(SCENES))
+    parser.add_argument(
+        "--dataset", choices=["eth_ucy", "sim"], default="eth_ucy", help="sim: the simulated test scenes (model stgnit_sim.pt)"
+    )
+    parser.add_argument("--sim-cache", type=Path, default=Path("runs/sim_cache"), help="cache folder of simulated scenes")
     parser.add_argument("--max-windows", type=int, default=None, help="evaluate only the first N windows per scene and condition")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
-    if not (args.data_root / "eth_ucy").exists():
+    scenes = [SIM_SCENE] if args.dataset == "sim" else args.scenes
+    if args.dataset == "eth_ucy" and not (args.data_root / "eth_ucy").exists():
         parser.error(f"no ETH/UCY data under {args.data_root} (expected {args.data_root}/eth_ucy)")
     torch.set_num_threads(args.threads)
     weights = args.weights or weights_dir()
@@ -297,10 +315,10 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.time()
     tallies: dict[str, SceneTally] = {}
     meta: dict[str, Any] = {"weights": str(weights), "data_root": str(args.data_root)}
-    for scene in args.scenes:
+    for scene in scenes:
         if not args.quiet:
             print(f"scene {scene}", flush=True)
-        tally, info = evaluate_scene(scene, args.data_root, weights, args.max_windows, not args.quiet)
+        tally, info = evaluate_scene(scene, args.data_root, weights, args.max_windows, not args.quiet, args.sim_cache)
         tallies[scene] = tally
         meta[f"cvm3_angle_deg[{scene}]"] = f"{info['cvm3_angle_deg']:.0f} (fitted on the scene's training split)"
         if info["figure"]["score"] >= 0:

@@ -59,6 +59,19 @@ def _windows(recs: list, mode: str) -> list:
     return out
 
 
+def training_recordings(dataset: str, data_root: Path, test_scene: str | None, part: str, cache_dir: Path | None = None) -> list:
+    """Training (``part='train'``) or validation (``'val'``) recordings of a dataset.
+
+    ``eth_ucy``: leave-one-scene-out splits (``test_scene`` None = every recording).
+    ``sim``: the simulated scenes (``data/simulated.py``; their own seeds per split).
+    """
+    if dataset == "sim":
+        from stgnit_ros.data.simulated import load_simulated
+
+        return load_simulated(part, cache_dir=cache_dir)
+    return load_split(data_root, test_scene, part)
+
+
 def evaluate_loss(model: STGNIT, samples: TrainingSamples, batch_size: int, device: str) -> float:
     """Pedestrian-weighted minADE_K over ``samples`` (no augmentation)."""
     model.eval()
@@ -82,14 +95,16 @@ def train(
     data_root: Path,
     resume: bool = False,
     progress: bool = True,
+    dataset: str = "eth_ucy",
+    cache_dir: Path | None = None,
 ) -> dict[str, Any]:
     """Train one model; returns a summary (best validation loss, epochs, minutes)."""
     torch.manual_seed(tcfg.seed)
     np.random.seed(tcfg.seed)
     torch.set_num_threads(tcfg.threads)
     out_dir.mkdir(parents=True, exist_ok=True)
-    train_w = _windows(load_split(data_root, test_scene, "train"), tcfg.mode)
-    val_w = _windows(load_split(data_root, test_scene, "val"), "p")
+    train_w = _windows(training_recordings(dataset, data_root, test_scene, "train", cache_dir), tcfg.mode)
+    val_w = _windows(training_recordings(dataset, data_root, test_scene, "val", cache_dir), tcfg.mode)
     train_set = TrainingSamples(
         train_w,
         cfg.ordering,
@@ -116,7 +131,13 @@ def train(
         start_epoch, best, elapsed_before = ckpt["epoch"] + 1, ckpt["best"], ckpt["elapsed_s"]
     elif log_path.exists():
         log_path.unlink()
-    meta = {"test_scene": test_scene or "all", "train_windows": len(train_w), "val_windows": len(val_w), "train": tcfg.__dict__}
+    meta = {
+        "dataset": dataset,
+        "test_scene": test_scene or "all",
+        "train_windows": len(train_w),
+        "val_windows": len(val_w),
+        "train": tcfg.__dict__,
+    }
     rng = np.random.default_rng(tcfg.seed + start_epoch)
     t0 = time.time() - elapsed_before
     budget_s = tcfg.max_minutes * 60.0
@@ -192,10 +213,20 @@ def main(argv: list[str] | None = None) -> None:
     cfg, tcfg = load_config(args.config, args.overrides)
     if args.seed is not None:
         tcfg.seed = args.seed
-    if not (args.data_root / "eth_ucy").exists():
+    if args.dataset == "eth_ucy" and not (args.data_root / "eth_ucy").exists():
         parser.error(f"no ETH/UCY data under {args.data_root} (expected {args.data_root}/eth_ucy)")
-    scene = None if args.test_scene == "all" else args.test_scene
-    summary = train(cfg, tcfg, scene, args.out, args.data_root, resume=args.resume, progress=not args.quiet)
+    scene = None if args.test_scene == "all" or args.dataset == "sim" else args.test_scene
+    summary = train(
+        cfg,
+        tcfg,
+        scene,
+        args.out,
+        args.data_root,
+        resume=args.resume,
+        progress=not args.quiet,
+        dataset=args.dataset,
+        cache_dir=args.sim_cache,
+    )
     print(json.dumps(summary, indent=2))
 
 

@@ -1,0 +1,213 @@
+"""Bag IO and replay: deterministic bags, the node's predictions equal the core predictor's, scores."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from stgnit_ros.bags.io import (
+    CLOCK_TOPIC,
+    MAP_TOPIC,
+    TRACKS_GT_TOPIC,
+    TRACKS_TOPIC,
+    TrackStep,
+    bag_grid,
+    read_bag,
+    track_steps,
+    write_bag,
+)
+from stgnit_ros.bags.replay import main, replay
+from stgnit_ros.config import ObstacleConfig
+from stgnit_ros.core.metrics import min_ade_fde
+from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
+from stgnit_ros.core.predictor import TwoPassPredictor
+from stgnit_ros.core.service import ServiceConfig
+from stgnit_ros.ros.messages import path_markers_to_arrays, stamp_to_ns
+
+REPO = Path(__file__).resolve().parents[1]
+STEP = 400_000_000
+T_START = 2_000_000_000_000
+
+
+def scene(n_tracks: int = 7, n_steps: int = 36, seed: int = 3) -> tuple[list[TrackStep], list[TrackStep], OccupancyMap]:
+    """Walkers past a wall; the tracker misses 25 % of the detections and each walker exists for part of the time."""
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(0, 8, (n_tracks, 2))
+    vel = rng.normal(0, 0.5, (n_tracks, 2)) + np.array([0.5, 0.0])
+    alive = np.zeros((n_steps, n_tracks), dtype=bool)
+    for i in range(n_tracks):
+        a = rng.integers(0, n_steps // 3)
+        alive[a : a + rng.integers(n_steps // 2, n_steps), i] = True
+    tracks, truth = [], []
+    for k in range(n_steps):
+        pos = start + k * vel * 0.4 + rng.normal(0, 0.02, (n_tracks, 2))
+        ids = np.flatnonzero(alive[k]) + 10
+        truth.append(TrackStep(T_START + k * STEP, ids, pos[alive[k]]))
+        seen = alive[k] & (rng.random(n_tracks) > 0.25)
+        tracks.append(TrackStep(T_START + k * STEP, np.flatnonzero(seen) + 10, pos[seen]))
+    occupied = np.zeros((160, 240), dtype=bool)
+    occupied[90:94, 20:200] = True  # a wall at y = 4.0 .. 4.4
+    return tracks, truth, OccupancyMap(occupied, 0.05, np.array([-1.0, -0.5]), "map")
+
+
+@pytest.fixture(scope="module")
+def written_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tracks, truth, grid = scene()
+    path = tmp_path_factory.mktemp("bags") / "walkers"
+    write_bag(path, "map", tracks, truth, grid, {"source": "test_replay", "seed": "3"})
+    return path
+
+
+def bundled_bags() -> list[Path]:
+    root = REPO / "bags"
+    return sorted([p for p in root.glob("*") if (p / "metadata.yaml").is_file() or p.suffix == ".mcap"]) if root.is_dir() else []
+
+
+def test_write_bag_is_deterministic_and_ros2_readable(tmp_path: Path) -> None:
+    tracks, truth, grid = scene(n_steps=10)
+    for d in ("a", "b"):
+        write_bag(tmp_path / d / "bag", "map", tracks, truth, grid, {"source": "x", "seed": "1"})
+    for name in ("bag.mcap", "metadata.yaml"):
+        assert (tmp_path / "a" / "bag" / name).read_bytes() == (tmp_path / "b" / "bag" / name).read_bytes()
+    info = yaml.safe_load((tmp_path / "a" / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["custom_data"] == {"source": "x", "seed": "1"} and info["storage_identifier"] == "mcap"
+    topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
+    assert {n: t["message_count"] for n, t in topics.items()} == {CLOCK_TOPIC: 10, MAP_TOPIC: 1, TRACKS_TOPIC: 10, TRACKS_GT_TOPIC: 10}
+    (map_qos,) = topics[MAP_TOPIC]["topic_metadata"]["offered_qos_profiles"]
+    assert map_qos["durability"] == "transient_local" and map_qos["reliability"] == "reliable" and map_qos["depth"] == 1
+    assert topics[TRACKS_TOPIC]["topic_metadata"]["type"] == "visualization_msgs/msg/MarkerArray"
+    assert topics[TRACKS_TOPIC]["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
+    # an independent reader (rosbags' own Jazzy deserializer) sees the same tracks
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(tmp_path / "a" / "bag") as reader:
+        conn = [c for c in reader.connections if c.topic == TRACKS_TOPIC]
+        msgs = [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages(connections=conn)]
+    for step, msg in zip(tracks, msgs):
+        assert [m.id for m in msg.markers] == step.ids.tolist()
+        np.testing.assert_array_equal([[m.pose.position.x, m.pose.position.y] for m in msg.markers], step.positions.reshape(-1, 2))
+        assert {stamp_to_ns(m.header.stamp) for m in msg.markers} <= {step.stamp_ns}
+    bag = read_bag(tmp_path / "a" / "bag")
+    assert bag.custom_data == {"source": "x", "seed": "1"}
+    back = track_steps(bag)
+    assert [s.ids.tolist() for s in back if len(s.ids)] == [s.ids.tolist() for s in tracks if len(s.ids)]
+    np.testing.assert_array_equal(bag_grid(bag).occupied, grid.occupied)
+
+
+def independent_history(steps: list[TrackStep], t0_end: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(ids [S], history [8, S, 2])`` of every track with a detection in the 8 steps ending at ``t0_end``, by id."""
+    latest: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
+    for step in steps:
+        back = (t0_end - step.stamp_ns) // STEP
+        if step.stamp_ns > t0_end or back >= 8:
+            continue
+        for i, p in zip(step.ids.tolist(), step.positions):
+            j = 7 - int(back)
+            if (i, j) not in latest or latest[(i, j)][0] <= step.stamp_ns:
+                latest[(i, j)] = (step.stamp_ns, p)
+    ids = np.array(sorted({i for i, _ in latest}), dtype=np.int64)
+    hist = np.full((8, len(ids), 2), np.nan)
+    for (i, j), (_, p) in latest.items():
+        hist[j, int(np.searchsorted(ids, i))] = p
+    return ids, hist
+
+
+def check_replay_equals_core(bag_path: Path, checkpoint: Path, out: Path, max_ticks: int = 40) -> int:
+    """Replay ``bag_path``; every published path equals the core predictor on independently built histories."""
+    result = replay(bag_path, ServiceConfig(model_path=str(checkpoint)), out)
+    bag = read_bag(bag_path)
+    steps = track_steps(bag)
+    grid = bag_grid(bag)
+    predictor = TwoPassPredictor.load(checkpoint)
+    assert predictor.config.obstacles == ObstacleConfig() and predictor.config.ordering.enabled  # = the node's defaults
+    frame = next(m.message.markers[0].header.frame_id for m in bag.on(TRACKS_TOPIC) if m.message.markers)
+    nodes = ObstacleNodes(grid, predictor.config.obstacles) if grid is not None and grid.frame_id == frame else None
+    published = [m for m in read_bag(out).messages if m.topic == "/predicted_paths"]
+    assert len(published) == len(result.ticks) > 0
+    compared = 0
+    for msg in published:
+        adds = path_markers_to_arrays(msg.message)
+        if not adds:
+            continue
+        t0_end = stamp_to_ns(msg.message.markers[0].header.stamp)
+        ids, hist = independent_history(steps, t0_end)
+        direct = predictor.predict(hist, nodes)
+        assert {i for _, i in adds} == set(ids[direct.predicted].tolist())
+        for (k, i), path in adds.items():
+            np.testing.assert_allclose(path, direct.paths[k, :, int(np.searchsorted(ids, i))], atol=1e-6)
+        compared += 1
+        if compared >= max_ticks:
+            break
+    return compared
+
+
+def test_replay_equals_the_core_predictor(written_bag: Path, small_checkpoint: Path, tmp_path: Path) -> None:
+    assert check_replay_equals_core(written_bag, small_checkpoint, tmp_path / "out.mcap") >= 20
+
+
+@pytest.mark.parametrize("bag_path", bundled_bags(), ids=lambda p: p.name)
+def test_replay_of_bundled_bags_equals_the_core_predictor(bag_path: Path, small_checkpoint: Path, tmp_path: Path) -> None:
+    assert check_replay_equals_core(bag_path, small_checkpoint, tmp_path / "out.mcap", max_ticks=15) > 0
+
+
+def test_scores_follow_the_protocol(written_bag: Path, small_checkpoint: Path) -> None:
+    result = replay(written_bag, ServiceConfig(model_path=str(small_checkpoint)))
+    truth = {(s.stamp_ns, int(i)): p for s in track_steps(read_bag(written_bag), TRACKS_GT_TOPIC) for i, p in zip(s.ids, s.positions)}
+    ade, fde, n_incomplete, made_incomplete = [], [], 0, 0
+    for tick in result.ticks:
+        for p, i in enumerate(tick.ids.tolist()):
+            made_incomplete += int(tick.incomplete[p])
+            future = [truth.get((tick.stamp_ns + (j + 1) * STEP, i)) for j in range(12)]
+            if any(f is None for f in future):
+                continue  # scored only with all 12 future steps in /tracks_gt
+            a, f = min_ade_fde(tick.paths[:3, :, p : p + 1], np.array(future)[:, None])
+            ade.append(a[0])
+            fde.append(f[0])
+            n_incomplete += int(tick.incomplete[p])
+    figures = result.figures()
+    assert figures["n"] == len(ade) > 0 and figures["k"] == 3
+    assert figures["ade"] == pytest.approx(np.mean(ade), abs=1e-9) and figures["fde"] == pytest.approx(np.mean(fde), abs=1e-9)
+    assert figures["n_incomplete"] == n_incomplete > 0
+    assert result.predictions_incomplete == made_incomplete >= n_incomplete
+    assert result.predictions > figures["n"]  # some predictions run past the end of the ground truth
+
+
+def test_cli_writes_bag_json_and_png(written_bag: Path, small_checkpoint: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out, js, png = tmp_path / "out.mcap", tmp_path / "scores.json", tmp_path / "scene.png"
+    assert main([str(written_bag), "--out", str(out), "--json", str(js), "--png", str(png), "--model-path", str(small_checkpoint)]) == 0
+    printed = capsys.readouterr().out
+    assert "minADE_3" in printed and "incomplete histories" in printed
+    figures = json.loads(js.read_text())
+    assert set(figures) == {"ade", "fde", "n", "n_incomplete", "k"} and figures["n"] > 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    with Reader(out) as reader:
+        assert {c.topic for c in reader.connections} == {"/predicted_paths", "/predicted_points", "/diagnostics"}
+        times = [t for _, t, _ in reader.messages()]
+    assert times == sorted(times)
+    assert main([str(written_bag), "--model-path", str(tmp_path / "missing.pt")]) == 1
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_replay_is_deterministic(written_bag: Path, small_checkpoint: Path, tmp_path: Path) -> None:
+    outputs = []
+    for _ in range(2):
+        result = replay(written_bag, ServiceConfig(model_path=str(small_checkpoint)))
+        outputs.append([(topic, t) for topic, t, _ in result.published if topic != "/diagnostics"])
+        outputs.append(np.concatenate([r.paths.reshape(-1) for r in result.ticks]))
+    assert outputs[0] == outputs[2]
+    np.testing.assert_array_equal(outputs[1], outputs[3])
+
+
+def test_replay_without_map_or_truth(tmp_path: Path, small_checkpoint: Path) -> None:
+    tracks, _, _ = scene(n_steps=12)
+    write_bag(tmp_path / "bare", "odom", tracks)
+    result = replay(tmp_path / "bare", ServiceConfig(model_path=str(small_checkpoint)))
+    assert result.ground_truth is None and result.grid is None and result.predictions > 0
+    assert all(t.first_pass_only for t in result.ticks)
+    with pytest.raises(ValueError, match="no /people messages"):
+        replay(tmp_path / "bare", ServiceConfig(model_path=str(small_checkpoint)), tracks_topic="/people")
