@@ -1,6 +1,6 @@
 # Training recipe used for the shipped weights (stgnit-train --config config/train.yaml).
 # Paper: lr 0.001, batch 16, 200 epochs on a GPU. Here: the same lr and batch,
-# 10 epochs with cosine decay so that one leave-one-scene-out model trains in
+# 8 epochs with cosine decay so that one leave-one-scene-out model trains in
 # well under 30 minutes on one CPU thread (see README "Training").
 model:
   n_en: 9
@@ -10,6 +10,7 @@ model:
   num_modes: 3
   use_codes: true
   decoder_skip: true
+  velocity_prior: true   # decode offsets from the last velocity (docs/design-choices.md)
 ordering:
   enabled: true
   ad: 1.0
@@ -22,7 +23,7 @@ obstacles:
 train:
   lr: 0.001
   batch_size: 16
-  epochs: 10
+  epochs: 8
   max_minutes: 30
   threads: 1
   seed: 0

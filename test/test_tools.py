@@ -46,7 +46,7 @@ def test_train_then_eval_on_a_subset(data_root, tmp_path, capsys):
         for cond in ("f", "p", "p-c"):
             cell = res["models"][model][cond]["hotel"]
             assert cell["n"] > 0 and 0 < cell["ade"] <= cell["fde"] + 1e-9
-    assert set(res["models"]["stgnit_wo_obs"]) == {"f", "p"}
+    assert set(res["models"]["stgnit_wo_obs"]) == {"f", "p", "p-c"}
     assert "ground_truth" in res["inside_obstacles"]["hotel"]
     assert (tmp_path / "eval" / "hotel.png").stat().st_size > 10_000
     torch.set_num_threads(1)

@@ -144,7 +144,7 @@ def evaluate_scene(
             preds = _stgnit_predictions(predictor, ws, use_obstacles=True)
             for w, pr in zip(ws, preds):
                 _score(tally, model, cond, w, pr.paths, k1=False)
-                if model == "stgnit" and cond in ABLATION_CONDITIONS:
+                if model == "stgnit":  # the first pass is the model without obstacle nodes
                     _score(tally, "stgnit_wo_obs", cond, w, pr.first_pass, k1=False)
                 if model == "stgnit" and cond == "p-c":
                     score = int((w.scored & ~complete_condition(w.history)).sum()) * 10 + len(pr.obstacles)
@@ -239,6 +239,48 @@ def build_results(tallies: dict[str, SceneTally]) -> dict[str, Any]:
     return res
 
 
+#: The project's goals for the five-scene averages of STGN-IT (minADE_3, minFDE_3).
+ABSOLUTE_GOALS = {"f": (0.42, 0.80), "p": (0.45, 0.88), "p-c": (0.46, 0.90)}
+
+
+def goal_rows(res: dict[str, Any]) -> list[tuple[str, str, bool]]:
+    """``(goal, measured, met)`` for every goal that the results allow to check."""
+    rows: list[tuple[str, str, bool]] = []
+    models = res["models"]
+
+    def avg(model: str, cond: str) -> dict[str, Any] | None:
+        return models.get(model, {}).get(cond, {}).get("avg")
+
+    for cond, (ga, gf) in ABSOLUTE_GOALS.items():
+        a = avg("stgnit", cond)
+        if a:
+            rows.append((f"`{cond}` average <= {ga:.2f}/{gf:.2f}", f"{a['ade']:.3f}/{a['fde']:.3f}", a["ade"] <= ga and a["fde"] <= gf))
+        c3 = avg("cvm3", cond)
+        if a and c3:
+            ra, rf = a["ade"] / c3["ade"], a["fde"] / c3["fde"]
+            rows.append((f"`{cond}` <= 0.85 x CVM-3 (ADE and FDE)", f"{ra:.3f} x / {rf:.3f} x", ra <= 0.85 and rf <= 0.85))
+    f, pc = avg("stgnit", "f"), avg("stgnit", "p-c")
+    if f and pc:
+        r = pc["ade"] / f["ade"]
+        rows.append(("`p-c` minADE_3 <= 1.15 x `f`", f"{r:.3f} x", r <= 1.15))
+    inside = res["inside_obstacles"].get("hotel", {})
+    for cond in CONDITIONS:
+        gt, full, wo = (inside.get(m, {}).get(cond) for m in ("ground_truth", "stgnit", "stgnit_wo_obs"))
+        if gt is not None and full is not None:
+            rows.append(
+                (f"hotel `{cond}`: in obstacles <= ground truth + 0.5 pp", f"{100 * full:.2f} % vs {100 * gt:.2f} %", full <= gt + 0.005)
+            )
+        if full is not None and wo is not None:
+            rows.append((f"hotel `{cond}`: in obstacles < without obstacle nodes", f"{100 * full:.2f} % vs {100 * wo:.2f} %", full < wo))
+    for model in ("stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu"):
+        for scene, cell in models.get(model, {}).get("p", {}).items():
+            full = models.get("stgnit", {}).get("p", {}).get(scene)
+            if full and scene != "avg":
+                worse = cell["ade"] > full["ade"]
+                rows.append((f"{LABELS[model]} worse than full on `p` ({scene})", f"{cell['ade']:.3f} vs {full['ade']:.3f} ADE", worse))
+    return rows
+
+
 def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
     """Markdown tables: Table 1, ablations, obstacle shares, goals."""
     scenes = [s for s in [*SCENE_ORDER, "avg"] if any(s in res["models"].get(m, {}).get(c, {}) for m in MODELS for c in CONDITIONS)]
@@ -286,6 +328,10 @@ def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
         for c in CONDITIONS:
             vals = [models.get(m, {}).get(c) for m in ("ground_truth", "stgnit", "stgnit_wo_obs", "cvm", "cvm3")]
             lines.append(f"| {scene} | {c} | " + " | ".join("n/a" if v is None else f"{100 * v:.2f} %" for v in vals) + " |")
+    goals = goal_rows(res)
+    if goals:
+        lines += ["", "## Goals", "", "| goal | measured | met |", "|---|---|---|"]
+        lines += [f"| {g} | {m} | {'yes' if ok else '**no**'} |" for g, m, ok in goals]
     lines += ["", "## Run", ""]
     for key, value in meta.items():
         lines.append(f"- {key}: {value}")

@@ -200,9 +200,9 @@ class _ListSamples:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--config", type=Path, help="YAML with sections model/ordering/obstacles/train (default: the dataclass defaults)")
-    parser.add_argument(
-        "--test-scene", required=True, choices=[*SCENES, "all"], help="left-out scene, or 'all' to train on every recording"
-    )
+    parser.add_argument("--dataset", choices=["eth_ucy", "sim"], default="eth_ucy", help="ETH/UCY or the simulated scenes")
+    parser.add_argument("--test-scene", choices=[*SCENES, "all"], default="all", help="ETH/UCY: left-out scene, or 'all' (every recording)")
+    parser.add_argument("--sim-cache", type=Path, default=Path("runs/sim_cache"), help="cache folder of simulated scenes")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--data-root", type=Path, default=default_data_root())
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
