@@ -83,3 +83,15 @@ def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
     assert proc.returncode == 0, f"colcon build failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
     return ws / "install"
+
+
+@pytest.fixture(scope="module")
+def rclpy_context():
+    """rclpy initialised once for a test module (``pytestmark = pytest.mark.usefixtures("rclpy_context")``)."""
+    import rclpy
+
+    rclpy.init()
+    try:
+        yield
+    finally:
+        rclpy.shutdown()

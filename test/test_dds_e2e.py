@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid
 from rclpy.executors import SingleThreadedExecutor
@@ -23,13 +22,7 @@ from stgnit_ros.ros.messages import occupancy_grid_message, track_markers_messag
 PERIOD_S = 0.4
 
 
-@pytest.fixture(scope="module", autouse=True)
-def ros() -> None:
-    rclpy.init()
-    try:
-        yield
-    finally:
-        rclpy.shutdown()
+pytestmark = pytest.mark.usefixtures("rclpy_context")
 
 
 def test_built_predictor_over_dds(colcon_install: Path, small_checkpoint: Path) -> None:

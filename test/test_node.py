@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import ParameterType
@@ -36,13 +35,7 @@ from stgnit_ros.ros.node import MAP_QOS, PredictorNode, StartupError
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def ros() -> None:
-    rclpy.init()
-    try:
-        yield
-    finally:
-        rclpy.shutdown()
+pytestmark = pytest.mark.usefixtures("rclpy_context")
 
 
 def model_override(checkpoint: Path, **more) -> list[Parameter]:
