@@ -23,7 +23,6 @@ setup(
     maintainer_email="dev@stgnit-ros.invalid",
     description="STGN-IT pedestrian trajectory prediction node for ROS 2 Jazzy",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "stgnit-train = stgnit_ros.tools.train:main",
