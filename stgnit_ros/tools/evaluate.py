@@ -275,6 +275,8 @@ def goal_rows(res: dict[str, Any]) -> list[tuple[str, str, bool]]:
     for model in ("stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu"):
         for scene, cell in models.get(model, {}).get("p", {}).items():
             full = models.get("stgnit", {}).get("p", {}).get(scene)
+            if model == "stgnit_wo_obs" and scene not in res["inside_obstacles"]:
+                continue  # no map: no obstacle nodes, the two are the same model
             if full and scene != "avg":
                 worse = cell["ade"] > full["ade"]
                 rows.append((f"{LABELS[model]} worse than full on `p` ({scene})", f"{cell['ade']:.3f} vs {full['ade']:.3f} ADE", worse))
