@@ -9,10 +9,12 @@ OUT=${1:-out/results}
 BIN=.venv/bin
 mkdir -p "$OUT"
 "$BIN/stgnit-eval" --data-root ../shared/data --out "$OUT/eth_ucy" --quiet
-# Simulated test scenes (data/simulated.py): the default model (trained on ETH/UCY only) as stgnit_sim.pt.
+# Simulated test scenes (data/simulated.py): the shipped simulated-scene model stgnit_sim.pt,
+# then the default model (trained on ETH/UCY only) zero-shot.
+"$BIN/stgnit-eval" --dataset sim --out "$OUT/sim" --quiet
 mkdir -p "$OUT/sim_weights"
 cp stgnit_ros/weights/stgnit_all.pt "$OUT/sim_weights/stgnit_sim.pt"
-"$BIN/stgnit-eval" --dataset sim --weights "$OUT/sim_weights" --out "$OUT/sim" --quiet
+"$BIN/stgnit-eval" --dataset sim --weights "$OUT/sim_weights" --out "$OUT/sim_zero_shot" --quiet
 for bag in bags/sim_*/; do
   name=$(basename "$bag")
   rm -rf "$OUT/replay/$name"
