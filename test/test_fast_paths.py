@@ -1,0 +1,129 @@
+"""The inference shortcuts give the outputs of the straightforward computation (within 1e-5).
+
+Shortcuts: ``CompensatingGRU.fast`` (blocks of rows, ``h = 0`` folded into the
+first step, no last update for edges) and the predictor's pass 2 reusing pass
+1's pedestrian nodes and pedestrian-pedestrian edges. The reference is the
+definition: per scene, ``prepare_scene`` -> ``collate`` -> ``STGNIT.forward``
+with autograd on (the plain GRU loops), obstacle nodes from the pass-1 points,
+pass 2 computed from scratch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from stgnit_ros.config import ModelConfig, StgnitConfig
+from stgnit_ros.core.graph import collate
+from stgnit_ros.core.history import prediction_condition
+from stgnit_ros.core.model import STGNIT, CompensatingGRU
+from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
+from stgnit_ros.core.ordering import inverse_permutation
+from stgnit_ros.core.predictor import TwoPassPredictor, prepare_scene
+from test.conftest import walking_scene
+
+
+def reference_pass(predictor: TwoPassPredictor, history: np.ndarray, predict: np.ndarray, obstacles: np.ndarray | None) -> np.ndarray:
+    """``[K, T_pred, N, 2]`` world paths of one scene, computed the plain way."""
+    scene, order = prepare_scene(history, predict, predictor.config.ordering, obstacles)
+    model = predictor.model
+    saved = model.config.edge_radius
+    model.config = replace(model.config, edge_radius=predictor.config.model.edge_radius)
+    try:
+        with torch.enable_grad():
+            out = model(collate([scene]))[0].detach().numpy().astype(np.float64)
+    finally:
+        model.config = replace(model.config, edge_radius=saved)
+    paths = out[:, :, inverse_permutation(order)[: history.shape[1]]] + scene.origin
+    paths[:, :, ~predict] = np.nan
+    return paths
+
+
+def reference_two_pass(predictor: TwoPassPredictor, history: np.ndarray, nodes: ObstacleNodes | None) -> tuple[np.ndarray, np.ndarray]:
+    """``(final paths, obstacle nodes)`` of one scene by the definition."""
+    predict = prediction_condition(history)
+    first = reference_pass(predictor, history, predict, None)
+    if nodes is None or not predict.any():
+        return first, np.zeros((0, 2))
+    chosen = nodes.select(first[:, :, predict].reshape(-1, 2))
+    if len(chosen) == 0:
+        return first, chosen
+    return reference_pass(predictor, history, predict, chosen), chosen
+
+
+def pillars(seed: int) -> OccupancyMap:
+    rng = np.random.default_rng(seed)
+    occ = np.zeros((160, 160), dtype=bool)
+    for r, c in rng.integers(0, 157, (60, 2)):
+        occ[r : r + 3, c : c + 3] = True
+    return OccupancyMap(occ, 0.1, np.array([-8.0, -8.0]), "map")
+
+
+def scenes(count: int) -> list[np.ndarray]:
+    out = []
+    for s in range(count):
+        hist, _ = walking_scene(2 + 5 * s, seed=10 + s, gap_prob=0.3)
+        if s == 1:
+            hist[:-1, 0] = np.nan  # seen at t0 only: a neighbour, not predicted
+        if s == 2:
+            hist[-1, 1] = np.nan  # not seen at t0
+        out.append(hist)
+    return out
+
+
+@pytest.mark.parametrize("variant", ["default", "velocity_prior", "radius", "no_codes"])
+def test_two_pass_predictor_equals_the_definition(variant: str) -> None:
+    torch.manual_seed(1)
+    model_cfg = ModelConfig(velocity_prior=variant == "velocity_prior", use_codes=variant != "no_codes")
+    config = StgnitConfig(model=model_cfg)
+    predictor = TwoPassPredictor(STGNIT(model_cfg), config)
+    if variant == "radius":
+        predictor.config = replace(config, model=replace(model_cfg, edge_radius=2.5))
+    grid = ObstacleNodes(pillars(0), config.obstacles)
+    hists = scenes(6)
+    nodes = [grid if s % 3 != 2 else None for s in range(len(hists))]
+    fast = predictor.predict_many(hists, nodes, batch_size=4)  # batches of 4 and 2: padding, a subset in pass 2
+    used_obstacles = 0
+    for hist, node, got in zip(hists, nodes, fast):
+        want, chosen = reference_two_pass(predictor, hist, node)
+        np.testing.assert_array_equal(got.obstacles, chosen)
+        np.testing.assert_allclose(got.paths, want, atol=1e-5, rtol=0, equal_nan=True)
+        used_obstacles += len(chosen)
+    assert used_obstacles > 0  # pass 2 ran
+    assert set(predictor.timings) >= {"graph", "dbscan", "pass1", "obstacles", "pass2"}
+
+
+def test_trained_checkpoint_equals_the_definition(small_checkpoint) -> None:
+    predictor = TwoPassPredictor.load(small_checkpoint)
+    hist, _ = walking_scene(40, seed=3, gap_prob=0.2)
+    hist *= 2.0  # a 20 m x 20 m crowd
+    nodes = ObstacleNodes(pillars(1), predictor.config.obstacles)
+    got = predictor.predict(hist, nodes)
+    want, chosen = reference_two_pass(predictor, hist, nodes)
+    assert len(chosen) > 0
+    np.testing.assert_allclose(got.paths, want, atol=1e-5, rtol=0, equal_nan=True)
+
+
+@pytest.mark.parametrize("need_hidden", [True, False])
+def test_fast_gru_equals_the_loop(need_hidden: bool) -> None:
+    torch.manual_seed(0)
+    gru = CompensatingGRU(9, 16)
+    gru.BLOCK_ROWS = 7  # several blocks, the last one short
+    emb = torch.randn(30, 8, 9)
+    observed = (torch.rand(30, 8) > 0.3).float()
+    observed[:7] = 1.0  # a block observed throughout
+    observed[8] = 0.0  # a row never observed
+    ref_out, ref_h = gru.reference(emb, observed)
+    with torch.no_grad():
+        out, h = gru(emb, observed, need_hidden=need_hidden)
+    torch.testing.assert_close(out, ref_out, atol=1e-6, rtol=0)
+    if need_hidden:
+        torch.testing.assert_close(h, ref_h, atol=1e-6, rtol=0)
+    else:
+        assert h is None
+    with torch.no_grad():
+        soft, _ = gru(emb, observed * 0.5)  # flags other than 0/1: the plain loop
+    torch.testing.assert_close(soft, gru.reference(emb, observed * 0.5)[0])

@@ -1,0 +1,144 @@
+"""Soak: 200 tracks at 10 Hz for 10 simulated minutes with churn, through the node's own callbacks.
+
+Tracks appear and vanish (mean life 40 s), and ids come back after their track
+was forgotten. Sim time (as the bag replay): 6000 tracker messages and 1500
+timer ticks run as fast as the CPU allows. A small random-init model keeps the
+cost down: this is about the node's memory, buffers and deadline accounting,
+not the model (the benchmark times the real one).
+
+"No tick over budget" cannot be a wall-clock assertion on a shared machine. The
+test checks the node's own deadline-miss counter against the tick durations
+the node measured (a miss = a tick callback longer than one period), prints
+those durations, and allows a miss in at most 1 % of the ticks (a tick here
+takes a few milliseconds of a 400 ms budget, so a miss means the machine
+stalled the process).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from builtin_interfaces.msg import Time
+from visualization_msgs.msg import Marker, MarkerArray
+
+from stgnit_ros.config import ModelConfig, StgnitConfig
+from stgnit_ros.core.model import STGNIT
+from stgnit_ros.core.predictor import save_checkpoint
+from stgnit_ros.core.service import PredictionService, ServiceConfig
+from stgnit_ros.ros.node import PredictorCallbacks
+
+START = 5_000_000_000_000
+TRACKER_DT = 100_000_000  # 10 Hz
+MINUTES = int(__import__("os").environ.get("SOAK_MINUTES", "10"))
+VISIBLE = 200
+MAX_TRACKS = 230  # room for 200 live tracks and some of the vanished, not for all: eviction happens
+ID_POOL = 600  # ids are drawn from here, so they are reused after their earlier track was forgotten
+
+
+def rss_mb() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+class ChurningTracker:
+    """200 people in a 30 m square; each vanishes with rate 1/40 s and is replaced by a new person (a new id)."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.pos = self.rng.uniform(0, 30, (VISIBLE, 2))
+        self.vel = self.rng.normal(0, 0.8, (VISIBLE, 2))
+        self.ids = self.rng.choice(ID_POOL, VISIBLE, replace=False)
+        self.markers = [Marker(ns="people", type=Marker.CYLINDER, action=Marker.ADD) for _ in range(VISIBLE)]
+        for m in self.markers:
+            m.header.frame_id = "map"
+            m.pose.orientation.w = 1.0
+        self.appeared = 0
+
+    def step(self, dt: float) -> None:
+        self.pos += self.vel * dt
+        out = (self.pos < 0) | (self.pos > 30)
+        self.vel[out] *= -1
+        gone = np.flatnonzero(self.rng.random(VISIBLE) < dt / 40.0)
+        if len(gone):
+            free = np.setdiff1d(np.arange(ID_POOL), self.ids)
+            self.ids[gone] = self.rng.choice(free, len(gone), replace=False)
+            self.pos[gone] = self.rng.uniform(0, 30, (len(gone), 2))
+            self.appeared += len(gone)
+
+    def message(self, stamp_ns: int) -> MarkerArray:
+        """The current crowd as a MarkerArray (the same Marker objects, refilled: as a tracker would)."""
+        stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        for m, track_id, (x, y) in zip(self.markers, self.ids.tolist(), self.pos.tolist()):
+            m.id = track_id
+            m.header.stamp = stamp
+            m.pose.position.x, m.pose.position.y = x, y
+        return MarkerArray(markers=self.markers)
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    cfg = ModelConfig(gru_hidden=8, bigru_hidden=8, mlp_hidden=8)
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("tiny_soak") / "tiny.pt"
+    save_checkpoint(path, STGNIT(cfg), StgnitConfig(model=cfg))
+    return path
+
+
+def test_soak_200_tracks_10_minutes_with_churn(tiny_checkpoint: Path, record_property) -> None:
+    # A 2 m edge radius keeps the graph small: this soak is about buffers and memory (the benchmark times the default radius).
+    config = ServiceConfig(model_path=str(tiny_checkpoint), max_tracks=MAX_TRACKS, num_modes=1, edge_radius=2.0)
+    service = PredictionService.from_config(config, log=lambda level, text: None)
+    cb = PredictorCallbacks(service)
+    tracker = ChurningTracker()
+    period = config.period_ns
+    next_tick = START + round(config.tick_delay_s * 1e9)
+    latencies, predicted, held, rss_per_minute = [], [], [], []
+    rss_start = None
+    t = START
+    end = START + MINUTES * 60 * 1_000_000_000
+    capacity_arrays = (service.buffers.positions.shape, service.buffers.stamps.shape)
+    while t < end:
+        t += TRACKER_DT
+        tracker.step(TRACKER_DT * 1e-9)
+        cb.on_tracks(tracker.message(t), t)
+        while next_tick <= t:
+            out = cb.on_tick(next_tick)
+            assert out is not None, dict(service.dropped)
+            latencies.append(service.latencies[-1])  # what the node measured for its deadline accounting
+            predicted.append(len(out[0].ids))
+            held.append(len(service.buffers))
+            next_tick += period
+            if (next_tick - START) % 60_000_000_000 < period:
+                rss_per_minute.append(rss_mb())
+            if rss_start is None and next_tick - START > 60 * 1_000_000_000:
+                rss_start = rss_mb()  # after one simulated minute: imports, caches and allocator pools are warm
+    rss_end = rss_mb()
+    lat_ms = np.asarray(latencies) * 1e3
+    misses_measured = int((np.asarray(latencies) > period * 1e-9).sum())
+    summary = (
+        f"soak: {len(lat_ms)} ticks, tick p50 {np.percentile(lat_ms, 50):.1f} ms, p99 {np.percentile(lat_ms, 99):.1f} ms, "
+        f"max {lat_ms.max():.1f} ms (budget {period / 1e6:.0f} ms), deadline misses {service.deadline_misses}; "
+        f"RSS {rss_start:.1f} MB at 1 min, {rss_end:.1f} MB at {MINUTES} min; tracks held max {max(held)} (max_tracks {MAX_TRACKS}); "
+        f"{tracker.appeared} tracks appeared, evicted {service.dropped.get('evicted_max_tracks', 0)}, "
+        f"forgotten stale {service.skipped.get('stale_track', 0)}; RSS each minute (MB): {[round(r) for r in rss_per_minute]}"
+    )
+    print(summary)
+    record_property("soak", summary)
+    assert len(lat_ms) == MINUTES * 60 * 1e9 // period
+    # The node's deadline counter counts exactly the ticks longer than a period ...
+    assert service.deadline_misses == misses_measured
+    assert service.deadline_misses <= 0.01 * len(lat_ms)  # ... and there are (almost) none
+    # Buffers bounded, memory flat.
+    assert max(held) <= MAX_TRACKS and service.buffers.capacity == MAX_TRACKS
+    assert (service.buffers.positions.shape, service.buffers.stamps.shape) == capacity_arrays
+    assert len(service.buffers.namespaces) == 1
+    assert rss_end - rss_start < 30.0
+    # Churn happened and was absorbed: ids were reused, tracks evicted, and the live crowd is predicted.
+    assert tracker.appeared > 1000 and service.dropped.get("evicted_max_tracks", 0) > 0
+    assert "internal_error" not in service.dropped
+    assert np.median(predicted[150:]) >= 0.9 * VISIBLE
