@@ -21,3 +21,4 @@
     track_namespaces: ["*"]     # marker namespaces that carry pedestrians; "*" = all
     torch_threads: 1            # torch CPU threads
     tick_delay_s: 0.1           # a tick predicts with the steps that ended this long before it (late detections still count)
+    edge_radius: 10.0           # m: pairs farther apart than this at every step both are seen get no edge; 0 = fully connected (docs/speed.md)

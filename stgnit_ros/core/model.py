@@ -40,7 +40,16 @@ class CompensatingGRU(nn.Module):
 
     Input ``[R, T, C]`` embeddings and ``[R, T]`` observed flags; output
     ``([R, T, C] compensated embeddings, [R, H] last hidden state)``.
+
+    With autograd on (training) this is the plain loop of :meth:`reference`.
+    Without it (inference) :meth:`fast` computes the same thing (to float
+    rounding) in cache-sized blocks of rows, with the first step's ``h = 0``
+    folded in and, when the last hidden state is not needed (the edges), the
+    last cell update skipped.
     """
+
+    #: Rows per block in :meth:`fast`: the gate activations of a block stay in the CPU cache.
+    BLOCK_ROWS = 2048
 
     def __init__(self, size: int, hidden: int) -> None:
         super().__init__()
@@ -48,7 +57,13 @@ class CompensatingGRU(nn.Module):
         self.fill = nn.Linear(hidden, size)  # phi_vfc / phi_afc
         self.hidden = hidden
 
-    def forward(self, emb: torch.Tensor, observed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, emb: torch.Tensor, observed: torch.Tensor, need_hidden: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
+        if torch.is_grad_enabled():
+            return self.reference(emb, observed)
+        return self.fast(emb, observed, need_hidden)
+
+    def reference(self, emb: torch.Tensor, observed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The straightforward loop over time (the definition; used for training)."""
         r, t_len, _ = emb.shape
         h = emb.new_zeros(r, self.hidden)
         outs = []
@@ -58,6 +73,44 @@ class CompensatingGRU(nn.Module):
             h = self.cell(x, h)
             outs.append(x)
         return torch.stack(outs, dim=1), h
+
+    def _first_cell(self, x: torch.Tensor) -> torch.Tensor:
+        """``cell(x, 0)`` without the hidden-side matmul: ``[R, C] -> [R, H]``."""
+        cell, hd = self.cell, self.hidden
+        gi = torch.addmm(cell.bias_ih, x, cell.weight_ih.t())
+        bh = cell.bias_hh
+        r = torch.sigmoid(gi[:, :hd] + bh[:hd])
+        z = torch.sigmoid(gi[:, hd : 2 * hd] + bh[hd : 2 * hd])
+        n = torch.tanh(gi[:, 2 * hd :] + r * bh[2 * hd :])
+        return n - z * n
+
+    def fast(self, emb: torch.Tensor, observed: torch.Tensor, need_hidden: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Inference version of :meth:`reference`; the hidden state is None unless ``need_hidden``.
+
+        Observed flags must be 0 or 1 (they are the codes' first entry), else :meth:`reference` runs.
+        """
+        r, t_len, _ = emb.shape
+        seen = observed > 0
+        if not bool((seen | (observed == 0)).all() & (observed[seen] == 1).all()):
+            return self.reference(emb, observed)
+        out = emb.transpose(0, 1).contiguous()  # [T, R, C], time-major; observed steps keep their embedding
+        seen = seen.t()
+        h_last = emb.new_empty(r, self.hidden) if need_hidden else None
+        fill0 = self.fill.bias  # fill(h = 0)
+        for lo in range(0, r, self.BLOCK_ROWS):
+            hi = min(lo + self.BLOCK_ROWS, r)
+            e, m = out[:, lo:hi], seen[:, lo:hi]
+            complete = m.all(dim=1).tolist()  # [T] every row of the block observed at step t
+            h = None
+            for t in range(t_len):
+                if not complete[t]:
+                    e[t] = torch.where(m[t, :, None], e[t], fill0 if h is None else self.fill(h))
+                if t == t_len - 1 and not need_hidden:
+                    break
+                h = self._first_cell(e[t]) if h is None else self.cell(e[t], h)
+            if need_hidden:
+                h_last[lo:hi] = h
+        return out.transpose(0, 1), h_last
 
 
 class STGCN(nn.Module):
@@ -78,7 +131,19 @@ class STGCN(nn.Module):
         edges: torch.Tensor,
         pairs: torch.Tensor,
     ) -> torch.Tensor:
-        """x ``[B, T, N, C]``; edges ``[P, T, C]``; pairs ``[P, 3]`` (b, i, j) -> ``[B, T, N, C]``."""
+        """x ``[B, T, N, C]``; edges ``[P, T, C]``; pairs ``[P, 3]`` (b, i, j) -> ``[B, T, N, C]``.
+
+        With autograd on (training) the adjacency is the dense ``[B, T, N, N]``
+        softmax of :meth:`dense_messages`; without it the same softmax is taken
+        over the pair list (:meth:`sparse_messages`, linear in the pairs).
+        """
+        msg = self.dense_messages(x, edges, pairs) if torch.is_grad_enabled() else self.sparse_messages(x, edges, pairs)
+        y = self.act(self.self_w(x) + msg)
+        y = self.tcn(y.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)
+        return self.out_act(y + x)
+
+    def dense_messages(self, x: torch.Tensor, edges: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
+        """Neighbour messages ``[B, T, N, C]``: softmax over each row's edge scores and a self loop of score 0, self term dropped."""
         b, t_len, n, c = x.shape
         logits = x.new_full((b, t_len, n, n), float("-inf"))
         if len(pairs):
@@ -88,10 +153,23 @@ class STGCN(nn.Module):
         logits = logits.masked_fill(eye, 0.0)
         adj = torch.softmax(logits, dim=-1)
         adj = adj.masked_fill(eye, 0.0)  # neighbours only; the self term has its own weights
-        msg = torch.einsum("btij,btjc->btic", adj, self.nb_w(x))
-        y = self.act(self.self_w(x) + msg)
-        y = self.tcn(y.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)
-        return self.out_act(y + x)
+        return torch.einsum("btij,btjc->btic", adj, self.nb_w(x))
+
+    def sparse_messages(self, x: torch.Tensor, edges: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
+        """:meth:`dense_messages` computed over the ``P`` pairs only (same values to float rounding)."""
+        b, t_len, n, c = x.shape
+        if len(pairs) == 0:
+            return torch.zeros_like(x)
+        score = self.score(edges).squeeze(-1)  # [P, T]
+        row = pairs[:, 0] * n + pairs[:, 1]  # receiving node (b, i), flat
+        col = pairs[:, 0] * n + pairs[:, 2]  # sending node (b, j), flat
+        top = x.new_zeros(b * n, t_len)  # the self loop's score 0 takes part in the maximum
+        top.scatter_reduce_(0, row[:, None].expand(-1, t_len), score, reduce="amax", include_self=True)
+        w = torch.exp(score - top[row])  # [P, T]
+        denom = torch.exp(-top).index_add_(0, row, w)  # self loop + neighbours, [B * N, T]
+        sent = self.nb_w(x).permute(0, 2, 1, 3).reshape(b * n, t_len, c)
+        msg = x.new_zeros(b * n, t_len, c).index_add_(0, row, (w / denom[row]).unsqueeze(-1) * sent[col])
+        return msg.reshape(b, n, t_len, c).permute(0, 2, 1, 3)
 
 
 class TECN(nn.Module):
@@ -144,55 +222,115 @@ class STGNIT(nn.Module):
 
     # -- graph helpers ---------------------------------------------------
     def connected_pairs(self, batch: GraphBatch) -> torch.Tensor:
-        """``[P, 3]`` (b, i, j) of the edges the network uses."""
-        m = batch.node_mask
-        valid = m.unsqueeze(-1) & m.unsqueeze(-2)
-        n = m.shape[1]
-        valid &= ~torch.eye(n, dtype=torch.bool, device=m.device)
-        obst = batch.is_obstacle
-        valid &= ~(obst.unsqueeze(-1) & obst.unsqueeze(-2))
-        radius = self.config.edge_radius
-        if radius is not None:
-            pos = batch.features[..., :2]
-            seen = batch.codes[..., 0] > 0
-            d = torch.linalg.norm(pos.unsqueeze(-2) - pos.unsqueeze(-3), dim=-1)
-            both = seen.unsqueeze(-1) & seen.unsqueeze(-2)
-            near = ((d <= radius) & both).any(dim=1)
-            valid &= near
-        return valid.nonzero()
+        """``[P, 3]`` (b, i, j) of the edges the network uses (radius: the model's ``edge_radius``)."""
+        return connected_pairs(batch, self.config.edge_radius)
 
-    def forward(self, batch: GraphBatch) -> torch.Tensor:
-        """Predicted positions ``[B, K, T_pred, N, 2]`` (scene-relative)."""
-        cfg = self.config
-        v, no = batch.features, batch.codes
-        b, t_len, n, _ = v.shape
-        use_codes = cfg.use_codes
-        node_emb = self.phi_ne(v) * self.phi_noe(no) if use_codes else self.phi_ne(v)
-        observed = no[..., 0] if use_codes else torch.ones_like(no[..., 0])
-        x, h_last = self.GRU_vf(
-            node_emb.permute(0, 2, 1, 3).reshape(b * n, t_len, -1),
-            observed.permute(0, 2, 1).reshape(b * n, t_len),
-        )
-        x = x.reshape(b, n, t_len, -1).permute(0, 2, 1, 3)
-        pairs = self.connected_pairs(batch)
+    # -- stages (forward = encode_nodes -> encode_edges -> decode) --------
+    def encode_nodes(self, features: torch.Tensor, codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Node embeddings compensated by ``GRU_vf``: ``[R, T, 4]`` features and codes of R nodes ->
+        ``([R, T, C], [R, H] last hidden state)``. Each node on its own (no neighbour enters)."""
+        use_codes = self.config.use_codes
+        emb = self.phi_ne(features) * self.phi_noe(codes) if use_codes else self.phi_ne(features)
+        observed = codes[..., 0] if use_codes else torch.ones_like(codes[..., 0])
+        return self.GRU_vf(emb, observed)
+
+    def encode_all_nodes(self, features: torch.Tensor, codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`encode_nodes` of every node of ``[B, T, N, 4]`` features and codes -> ``([B, T, N, C], [B, N, H])``."""
+        b, t_len, n, _ = features.shape
+        x, h_last = self.encode_nodes(_node_rows(features), _node_rows(codes))
+        return x.reshape(b, n, t_len, -1).permute(0, 2, 1, 3), h_last.reshape(b, n, -1)
+
+    def encode_edges(self, features: torch.Tensor, codes: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
+        """Edge embeddings compensated by ``GRU_af``: features/codes ``[B, T, N, 4]``, pairs ``[P, 3]`` -> ``[P, T, C]``.
+
+        Each pair on its own (its two nodes only), so edges can be computed in
+        any grouping and reused.
+        """
         bi, ii, jj = pairs[:, 0], pairs[:, 1], pairs[:, 2]
-        eo = ObservationCodes.edges(no[bi, :, ii], no[bi, :, jj])  # [P, T, 4]
-        e = edge_features(v[bi, :, ii], v[bi, :, jj], eo)
+        eo = ObservationCodes.edges(codes[bi, :, ii], codes[bi, :, jj])  # [P, T, 4]
+        e = edge_features(features[bi, :, ii], features[bi, :, jj], eo)
+        use_codes = self.config.use_codes
         edge_emb = self.phi_ee(e) * self.phi_eoe(eo) if use_codes else self.phi_ee(e)
         edge_obs = eo[..., 0] if use_codes else torch.ones_like(eo[..., 0])
-        edges, _ = self.GRU_af(edge_emb, edge_obs)
+        edges, _ = self.GRU_af(edge_emb, edge_obs, need_hidden=False)
+        return edges
+
+    def decode(
+        self,
+        batch: GraphBatch,
+        x: torch.Tensor,
+        h_last: torch.Tensor,
+        edges: torch.Tensor,
+        pairs: torch.Tensor,
+        rows: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """ST-GCN, TECN and decoder: predicted positions ``[B, K, T_pred, N, 2]`` (scene-relative).
+
+        Args:
+            batch: the scenes (node order as the network sees it).
+            x: ``[B, T, N, C]`` node embeddings from :meth:`encode_nodes`, same order.
+            h_last: ``[B, N, H]`` last ``GRU_vf`` hidden states, same order.
+            edges: ``[P, T, C]`` from :meth:`encode_edges`; pairs: ``[P, 3]`` (b, i, j) in that order (any pair order).
+            rows: ``[B, N]`` bool, the nodes to decode (the decoder is per node); others are 0. None = all.
+        """
+        cfg = self.config
+        b, _, n, _ = x.shape
         x = x * batch.node_mask[:, None, :, None]
         y = self.STGCN(x, edges, pairs) * batch.node_mask[:, None, :, None]
         z = self.TECN(y.permute(0, 1, 3, 2), batch.node_mask)  # [B, T_pred, n_de, N]
         dec = z.permute(0, 3, 1, 2).reshape(b * n, cfg.t_pred, -1)
+        h = h_last.reshape(b * n, -1)
+        last_vel = batch.last_velocity.reshape(b * n, 2)
+        last_pos = batch.last_position.reshape(b * n, 2)
+        if rows is not None:
+            sel = rows.reshape(-1)
+            dec, h, last_vel, last_pos = dec[sel], h[sel], last_vel[sel], last_pos[sel]
         if cfg.decoder_skip:
-            dec = torch.cat([dec, h_last.unsqueeze(1).expand(-1, cfg.t_pred, -1)], dim=-1)
+            dec = torch.cat([dec, h.unsqueeze(1).expand(-1, cfg.t_pred, -1)], dim=-1)
         out, _ = self.BiGRU(dec)
-        disp = self.MLP(out).reshape(b, n, cfg.t_pred, cfg.num_modes, 2)
+        disp = self.MLP(out).reshape(-1, cfg.t_pred, cfg.num_modes, 2)
         if cfg.velocity_prior:
-            disp = disp + batch.last_velocity[:, :, None, None, :]
-        paths = torch.cumsum(disp, dim=2) + batch.last_position[:, :, None, None, :]
-        return paths.permute(0, 3, 2, 1, 4)  # [B, K, T_pred, N, 2]
+            disp = disp + last_vel[:, None, None, :]
+        paths = torch.cumsum(disp, dim=1) + last_pos[:, None, None, :]  # [R, T_pred, K, 2]
+        if rows is not None:
+            full = paths.new_zeros(b * n, cfg.t_pred, cfg.num_modes, 2)
+            full[sel] = paths
+            paths = full
+        return paths.reshape(b, n, cfg.t_pred, cfg.num_modes, 2).permute(0, 3, 2, 1, 4)  # [B, K, T_pred, N, 2]
+
+    def forward(self, batch: GraphBatch) -> torch.Tensor:
+        """Predicted positions ``[B, K, T_pred, N, 2]`` (scene-relative)."""
+        x, h_last = self.encode_all_nodes(batch.features, batch.codes)
+        pairs = self.connected_pairs(batch)
+        edges = self.encode_edges(batch.features, batch.codes, pairs)
+        return self.decode(batch, x, h_last, edges, pairs)
+
+
+def _node_rows(t: torch.Tensor) -> torch.Tensor:
+    """``[B, T, N, D] -> [B * N, T, D]`` (one row per node)."""
+    b, t_len, n, d = t.shape
+    return t.permute(0, 2, 1, 3).reshape(b * n, t_len, d)
+
+
+def connected_pairs(batch: GraphBatch, radius: float | None) -> torch.Tensor:
+    """``[P, 3]`` (b, i, j), lexicographic, of the edges: real nodes, not self, not obstacle-obstacle,
+    and, with ``radius`` (metres), within it at some step where both are observed (None = all)."""
+    m = batch.node_mask
+    valid = m.unsqueeze(-1) & m.unsqueeze(-2)
+    n = m.shape[1]
+    valid &= ~torch.eye(n, dtype=torch.bool, device=m.device)
+    obst = batch.is_obstacle
+    valid &= ~(obst.unsqueeze(-1) & obst.unsqueeze(-2))
+    if radius is not None:
+        pos = batch.features[..., :2]
+        seen = batch.codes[..., 0] > 0
+        b, t_len = pos.shape[:2]
+        flat = pos.reshape(b * t_len, n, 2)
+        d = torch.cdist(flat, flat, compute_mode="donot_use_mm_for_euclid_dist").reshape(b, t_len, n, n)  # [B, T, N, N]
+        both = seen.unsqueeze(-1) & seen.unsqueeze(-2)
+        near = ((d <= radius) & both).any(dim=1)
+        valid &= near
+    return valid.nonzero()
 
 
 def best_of_k_ade_loss(pred: torch.Tensor, batch: GraphBatch) -> torch.Tensor:

@@ -4,10 +4,21 @@ Pass 1 predicts every track that meets the condition; occupied cells within
 ``od`` of any pass-1 point become static obstacle nodes; pass 2 predicts again
 with them. Nodes are put in DBSCAN order for the network and the outputs are
 returned in input order.
+
+Pass 2 reuses pass 1's work (exactly: same outputs as computing it again, to
+float rounding). The scene origin depends on the histories only, so every
+pedestrian has the same features in both passes; ``GRU_vf`` runs per node and
+``GRU_af`` per pair of nodes, so the pedestrians' node embeddings and every
+pedestrian-pedestrian edge embedding of pass 1 are those of pass 2. Only the
+obstacle nodes and the pedestrian-obstacle edges are new; the ST-GCN, TECN and
+decoder (cheap, and they see the new DBSCAN order) run again. The encoders run
+in input order; the nodes are put in DBSCAN order only for the decoder.
 """
 
 from __future__ import annotations
 
+import time
+from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,11 +26,11 @@ import numpy as np
 import torch
 
 from stgnit_ros.config import OrderingConfig, StgnitConfig
-from stgnit_ros.core.graph import SceneGraph, build_scene, collate, permute_scene
+from stgnit_ros.core.graph import GraphBatch, SceneGraph, build_scene, collate, permute_scene
 from stgnit_ros.core.history import last_observed, prediction_condition
-from stgnit_ros.core.model import STGNIT
+from stgnit_ros.core.model import STGNIT, connected_pairs
 from stgnit_ros.core.obstacles import ObstacleNodes
-from stgnit_ros.core.ordering import dbscan_order, inverse_permutation
+from stgnit_ros.core.ordering import dbscan_order
 
 
 def prepare_scene(
@@ -35,12 +46,59 @@ def prepare_scene(
     node ``order[k]`` (pedestrians first, then obstacles, in the input).
     """
     scene = build_scene(history, predict, obstacles, future)
+    order = scene_order(history, ordering, obstacles)
+    return permute_scene(scene, order), order
+
+
+def scene_order(history: np.ndarray, ordering: OrderingConfig, obstacles: np.ndarray | None = None) -> np.ndarray:
+    """``[N + M]`` DBSCAN order of the pedestrians of ``history [T, N, 2]`` and the obstacles ``[M, 2]``.
+
+    A pedestrian never observed in the history (no position at all) is placed at the mean last position.
+    """
     last, vel = last_observed(history)
+    unseen = ~np.isfinite(last).all(axis=1)
+    if unseen.any():
+        last[unseen] = last[~unseen].mean(axis=0) if (~unseen).any() else 0.0
     if obstacles is not None and len(obstacles):
         last = np.concatenate([last, obstacles], axis=0)
         vel = np.concatenate([vel, np.zeros_like(obstacles)], axis=0)
-    order = dbscan_order(last, vel, ordering)
-    return permute_scene(scene, order), order
+    return dbscan_order(last, vel, ordering)
+
+
+@dataclass
+class Encodings:
+    """What the encoders computed for a batch of scenes (input node order), reusable by pass 2.
+
+    Attributes:
+        nodes: ``[B, T, N, C]`` compensated node embeddings; hidden: ``[B, N, H]`` last ``GRU_vf`` states.
+        pairs: ``[P, 3]`` (b, i, j) of the edges; edges: ``[P, T, C]`` their compensated embeddings.
+    """
+
+    nodes: torch.Tensor
+    hidden: torch.Tensor
+    pairs: torch.Tensor
+    edges: torch.Tensor
+
+
+def _gather_nodes(t: torch.Tensor, perm: torch.Tensor, node_dim: int) -> torch.Tensor:
+    """Reorder the node axis ``node_dim`` of ``t [B, ..., N, ...]`` per scene: new node k of scene b = old ``perm[b, k]``."""
+    shape = [perm.shape[0]] + [1] * (t.dim() - 1)
+    shape[node_dim] = perm.shape[1]
+    idx = perm.reshape(shape).expand(*[s if d != node_dim else perm.shape[1] for d, s in enumerate(t.shape)])
+    return torch.gather(t, node_dim, idx)
+
+
+def permute_batch(batch: GraphBatch, perm: torch.Tensor) -> GraphBatch:
+    """``batch`` with the nodes of scene ``b`` reordered: new node k = old ``perm[b, k]`` (``perm [B, N]``)."""
+    return GraphBatch(
+        features=_gather_nodes(batch.features, perm, 2),
+        codes=_gather_nodes(batch.codes, perm, 2),
+        node_mask=_gather_nodes(batch.node_mask, perm, 1),
+        is_obstacle=_gather_nodes(batch.is_obstacle, perm, 1),
+        predict=_gather_nodes(batch.predict, perm, 1),
+        last_position=_gather_nodes(batch.last_position, perm, 1),
+        last_velocity=_gather_nodes(batch.last_velocity, perm, 1),
+    )
 
 
 def save_checkpoint(path: Path | str, model: STGNIT, config: StgnitConfig, meta: dict | None = None) -> None:
@@ -68,12 +126,20 @@ class Prediction:
 
 
 class TwoPassPredictor:
-    """Runs STGN-IT in two passes over one or many scenes (batched)."""
+    """Runs STGN-IT in two passes over one or many scenes (batched).
+
+    ``timings`` holds the seconds spent per stage by the last :meth:`predict_many`
+    (``graph``: scene graphs and batches, ``dbscan``: node order, ``pass1`` /
+    ``pass2``: the network, ``obstacles``: choosing obstacle nodes).
+    ``config.model.edge_radius`` is the edge radius used (the service may
+    override the checkpoint's value there; the network's own config is untouched).
+    """
 
     def __init__(self, model: STGNIT, config: StgnitConfig, device: str = "cpu") -> None:
         self.model = model.to(device).eval()
         self.config = config
         self.device = torch.device(device)
+        self.timings: dict[str, float] = {}
 
     @classmethod
     def load(cls, path: Path | str, device: str = "cpu") -> TwoPassPredictor:
@@ -88,25 +154,82 @@ class TwoPassPredictor:
     def num_modes(self) -> int:
         return self.config.model.num_modes
 
-    def _forward(
+    def _encode(self, batch: GraphBatch, reuse: tuple[Encodings, np.ndarray] | None) -> Encodings:
+        """Encoders of one pass (input order). ``reuse = (pass-1 encodings, [B] pass-1 scene of each scene)``:
+        the pedestrian nodes and pedestrian-pedestrian edges are taken from there, only the rest is computed."""
+        model = self.model
+        feats, codes = batch.features, batch.codes
+        b, t_len, n, _ = feats.shape
+        pairs = connected_pairs(batch, self.config.model.edge_radius)
+        if reuse is None:
+            nodes, hidden = model.encode_all_nodes(feats, codes)
+            return Encodings(nodes, hidden, pairs, model.encode_edges(feats, codes, pairs))
+        old, source = reuse
+        src = torch.as_tensor(source, dtype=torch.long, device=feats.device)
+        nodes = feats.new_zeros(b, t_len, n, old.nodes.shape[-1])
+        hidden = feats.new_zeros(b, n, old.hidden.shape[-1])
+        ped_b, ped_i = torch.nonzero(batch.node_mask & ~batch.is_obstacle, as_tuple=True)
+        nodes[ped_b, :, ped_i] = old.nodes[src[ped_b], :, ped_i]
+        hidden[ped_b, ped_i] = old.hidden[src[ped_b], ped_i]
+        ob_b, ob_i = torch.nonzero(batch.node_mask & batch.is_obstacle, as_tuple=True)
+        if len(ob_b):
+            x, h = model.encode_nodes(feats[ob_b, :, ob_i], codes[ob_b, :, ob_i])
+            nodes[ob_b, :, ob_i] = x
+            hidden[ob_b, ob_i] = h
+        obst = batch.is_obstacle
+        new_pairs = pairs[obst[pairs[:, 0], pairs[:, 1]] | obst[pairs[:, 0], pairs[:, 2]]]
+        lookup = torch.full((len(old.nodes),), -1, dtype=torch.long, device=feats.device)
+        lookup[src] = torch.arange(b, device=feats.device)
+        kept = lookup[old.pairs[:, 0]] >= 0
+        old_pairs = old.pairs[kept].clone()
+        old_pairs[:, 0] = lookup[old_pairs[:, 0]]
+        edges = torch.cat([old.edges[kept], model.encode_edges(feats, codes, new_pairs)])
+        return Encodings(nodes, hidden, torch.cat([old_pairs, new_pairs]), edges)
+
+    def _pass(
         self,
         histories: list[np.ndarray],
         predicts: list[np.ndarray],
         obstacles: list[np.ndarray | None],
-    ) -> list[np.ndarray]:
-        """One batched pass: ``[K, T_pred, N, 2]`` world paths per scene (input order)."""
-        prepared = [prepare_scene(h, p, self.config.ordering, o) for h, p, o in zip(histories, predicts, obstacles)]
-        batch = collate([s for s, _ in prepared]).to(self.device)
+        stage: str,
+        reuse: tuple[Encodings, np.ndarray] | None = None,
+    ) -> tuple[list[np.ndarray], Encodings]:
+        """One batched pass: ``[K, T_pred, N, 2]`` world paths per scene (input order), and its encodings."""
+        tm = self.timings
+        t = time.perf_counter()
+        scenes = [build_scene(h, p, o) for h, p, o in zip(histories, predicts, obstacles)]
+        batch = collate(scenes).to(self.device)
+        t1 = time.perf_counter()
+        orders = [scene_order(h, self.config.ordering, o) for h, o in zip(histories, obstacles)]
+        t2 = time.perf_counter()
+        n_max = batch.node_mask.shape[1]
+        perm = np.tile(np.arange(n_max), (len(scenes), 1))
+        for k, order in enumerate(orders):
+            perm[k, : len(order)] = order
+        inv = np.argsort(perm, axis=1)
+        perm_t = torch.from_numpy(perm).to(self.device)
+        inv_t = torch.from_numpy(inv).to(self.device)
+        t3 = time.perf_counter()
         with torch.no_grad():
-            out = self.model(batch).cpu().numpy().astype(np.float64)
+            enc = self._encode(batch, reuse)
+            ordered = permute_batch(batch, perm_t)
+            pairs = enc.pairs
+            pairs_m = torch.stack([pairs[:, 0], inv_t[pairs[:, 0], pairs[:, 1]], inv_t[pairs[:, 0], pairs[:, 2]]], dim=1)
+            nodes_m, hidden_m = _gather_nodes(enc.nodes, perm_t, 2), _gather_nodes(enc.hidden, perm_t, 1)
+            out = self.model.decode(ordered, nodes_m, hidden_m, enc.edges, pairs_m, rows=ordered.predict & ordered.node_mask)
+            out = out.cpu().numpy().astype(np.float64)  # [B, K, T_pred, N, 2], model order
+        t4 = time.perf_counter()
         results = []
-        for i, (scene, order) in enumerate(prepared):
-            n_ped = histories[i].shape[1]
-            inv = inverse_permutation(order)[:n_ped]
-            paths = out[i][:, :, inv] + scene.origin
-            paths[:, :, ~predicts[i]] = np.nan
+        for k, scene in enumerate(scenes):
+            n_ped = histories[k].shape[1]
+            paths = out[k][:, :, inv[k, :n_ped]] + scene.origin
+            paths[:, :, ~predicts[k]] = np.nan
             results.append(paths)
-        return results
+        t5 = time.perf_counter()
+        tm["graph"] += (t1 - t) + (t3 - t2) + (t5 - t4)
+        tm["dbscan"] += t2 - t1
+        tm[stage] += t4 - t3
+        return results, enc
 
     def predict_many(
         self,
@@ -125,6 +248,7 @@ class TwoPassPredictor:
             use_obstacles: False = first pass only.
         """
         n = len(histories)
+        self.timings = defaultdict(float)
         obstacle_nodes = obstacle_nodes or [None] * n
         if predicts is None:
             predicts = [prediction_condition(h) for h in histories]
@@ -133,19 +257,25 @@ class TwoPassPredictor:
             hs = histories[lo : lo + batch_size]
             ps = predicts[lo : lo + batch_size]
             gs = obstacle_nodes[lo : lo + batch_size]
-            first = self._forward(hs, ps, [None] * len(hs))
+            first, enc = self._pass(hs, ps, [None] * len(hs), "pass1")
             chosen = [np.zeros((0, 2))] * len(hs)
+            t = time.perf_counter()
             if use_obstacles and self.config.obstacles.enabled:
                 chosen = [
                     g.select(f[:, :, p].reshape(-1, 2)) if g is not None and p.any() else np.zeros((0, 2)) for g, f, p in zip(gs, first, ps)
                 ]
+            self.timings["obstacles"] += time.perf_counter() - t
             second_idx = [i for i, c in enumerate(chosen) if len(c)]
             final = list(first)
             if second_idx:
-                again = self._forward([hs[i] for i in second_idx], [ps[i] for i in second_idx], [chosen[i] for i in second_idx])
+                again, _ = self._pass(
+                    [hs[i] for i in second_idx], [ps[i] for i in second_idx], [chosen[i] for i in second_idx], "pass2",
+                    reuse=(enc, np.asarray(second_idx)),
+                )
                 for i, paths in zip(second_idx, again):
                     final[i] = paths
             results.extend(Prediction(f, p, c, a) for f, p, c, a in zip(final, ps, chosen, first))
+        self.timings = dict(self.timings)
         return results
 
     def predict(
@@ -161,6 +291,7 @@ class TwoPassPredictor:
         n = history.shape[1]
         predicted = prediction_condition(history)
         if n == 0 or not predicted.any():
+            self.timings = {}
             paths = np.full((self.num_modes, self.config.model.t_pred, n, 2), np.nan)
             return Prediction(paths, predicted, np.zeros((0, 2)), paths)
         return self.predict_many([history], [obstacle_nodes], [predicted], use_obstacles)[0]

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
@@ -43,6 +44,8 @@ WARN_THROTTLE_S = 10.0
 RING_SIZE = 256
 #: Largest accepted track id (ids must fit an int32 marker id and a uint32 point field).
 MAX_TRACK_ID = 2**31 - 1
+#: Largest accepted |x| or |y| of a detection (m): any Earth-bound frame, UTM included; beyond it is a tracker error.
+MAX_COORDINATE_M = 1e7
 #: Namespace selector meaning "every namespace".
 ALL_NAMESPACES = "*"
 #: Latency samples kept for the p50/p99 figures.
@@ -80,6 +83,10 @@ class ServiceConfig:
     track_namespaces: list[str] = _param([ALL_NAMESPACES], "marker namespaces that carry pedestrians; '*' = all")
     torch_threads: int = _param(1, "torch CPU threads", 1, 64)
     tick_delay_s: float = _param(0.1, "ticks predict with the steps that ended this long (s) before them: late detections count", 0.0, 0.4)
+    edge_radius: float = _param(
+        10.0, "m: pairs farther apart than this at every step both are seen get no edge (cost linear in the tracks); "
+        "0 = fully connected (the paper); overrides the checkpoint's setting (docs/speed.md)", 0.0, 100.0,
+    )
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -208,6 +215,8 @@ class TrackBuffers:
 
     def create(self, keys: list[TrackKey]) -> np.ndarray:
         """New slots for ``keys`` (not held, distinct); as many as there are free slots."""
+        if len(self.namespaces) > 2 * self.capacity + 16:
+            self._compact_namespaces()
         free = np.flatnonzero(~self.in_use)[: len(keys)]
         for slot, key in zip(free, keys):
             if key[0] not in self._ns_lookup:
@@ -218,6 +227,16 @@ class TrackBuffers:
             self.ids[slot] = key[1]
         self.in_use[free] = True
         return free
+
+    def _compact_namespaces(self) -> None:
+        """Forget namespaces no held track uses (a tracker that makes up namespaces cannot grow the list)."""
+        used = np.flatnonzero(self.in_use)
+        kept = np.unique(self.ns_index[used])
+        remap = np.full(len(self.namespaces), -1, dtype=np.int64)
+        remap[kept] = np.arange(len(kept))
+        self.ns_index[used] = remap[self.ns_index[used]]
+        self.namespaces = [self.namespaces[i] for i in kept]
+        self._ns_lookup = {name: k for k, name in enumerate(self.namespaces)}
 
     def release(self, slots: np.ndarray) -> None:
         slots = np.asarray(slots, dtype=np.int64)
@@ -328,11 +347,19 @@ class PredictionService:
             cell_size=predictor.config.obstacles.cell_size,
             occupied_threshold=config.occupied_threshold,
         )
+        trained_radius = predictor.config.model.edge_radius
+        radius = config.edge_radius if config.edge_radius > 0 else None
         predictor.config = replace(
-            predictor.config, ordering=replace(predictor.config.ordering, enabled=config.use_clustering), obstacles=obstacles
+            predictor.config,
+            model=replace(predictor.config.model, edge_radius=radius),
+            ordering=replace(predictor.config.ordering, enabled=config.use_clustering),
+            obstacles=obstacles,
         )
         self.predictor = predictor
         self.log = log or _python_log
+        if radius != trained_radius:
+            self.log(logging.INFO, f"edge_radius {radius or 'none (fully connected)'} overrides the checkpoint's "
+                     f"{trained_radius or 'none (fully connected)'}")
         self.buffers = TrackBuffers(config.max_tracks)
         self.step_ns = step_ns()
         self.tracks_frame: str | None = None
@@ -342,10 +369,15 @@ class PredictionService:
         self.skipped: Counter = Counter()
         self.deadline_misses = 0
         self.ticks = 0
+        #: Observations written to the buffers so far (the rest of the input is in ``dropped`` / ``skipped``).
+        self.observations_stored = 0
         self.latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self.last_result: TickResult | None = None
+        #: Seconds per stage of the last tick: ``buffers`` and the predictor's stages (see ``TwoPassPredictor.timings``).
+        self.tick_timings: dict[str, float] = {}
         self._last_tick_ns: int | None = None
         self._last_receive_ns: int | None = None
+        self._silence_warned = False
         self._published_ids = np.zeros(0, dtype=np.int64)
         self._warned_at: dict[str, int] = {}
         self._said_once: set[str] = set()
@@ -416,6 +448,10 @@ class PredictionService:
         """Store the observations of one tracker message received at ``receive_ns``."""
         receive_ns = int(receive_ns)
         self._clock_jumped_back(receive_ns, self._last_receive_ns, "tracks received")
+        if self._silence_warned:
+            self._silence_warned = False
+            if self._last_receive_ns is not None:
+                self.log(logging.INFO, f"tracks again after {(receive_ns - self._last_receive_ns) / 1e9:.1f} s")
         self._last_receive_ns = receive_ns
         self.skipped.update(update.skipped)
         for reason, count in update.dropped.items():
@@ -451,6 +487,7 @@ class PredictionService:
         window_ns = (T_OBS + 1) * self.step_ns + self._delay_ns
         checks = [
             ("non_finite_position", ~np.isfinite(positions).all(axis=1), "NaN or inf position"),
+            ("position_out_of_range", ~(np.abs(positions) <= MAX_COORDINATE_M).all(axis=1), f"|x| or |y| above {MAX_COORDINATE_M:g} m"),
             ("id_out_of_range", (ids < 0) | (ids > MAX_TRACK_ID), f"track id outside [0, {MAX_TRACK_ID}]"),
             ("empty_frame_id", frames == "", "marker without header.frame_id"),
             ("frame_mismatch", frames != self.tracks_frame, f"tracks must all be in frame '{self.tracks_frame}' (no tf2)"),
@@ -471,17 +508,21 @@ class PredictionService:
         self.reject("stamp_out_of_order", int(late.sum()), "stamp older than the track's previous detection", receive_ns)
         new = np.flatnonzero(~held)
         if len(new):
-            slots[new] = self._create_slots([keys[i] for i in new], receive_ns)
+            slots[new] = self._create_slots([keys[i] for i in new], receive_ns, protect=slots[held])
         use = ~late & (slots >= 0)
         idx = keep[use]
         self.buffers.observe(slots[use], stamps[idx], positions[idx])
+        self.observations_stored += len(idx)
 
-    def _create_slots(self, keys: list[TrackKey], now_ns: int) -> np.ndarray:
-        """Slots for new tracks; evicts the longest-unseen when full. -1 where none is left."""
+    def _create_slots(self, keys: list[TrackKey], now_ns: int, protect: np.ndarray) -> np.ndarray:
+        """Slots for new tracks; evicts the longest-unseen when full, never the ``protect`` slots
+        (tracks observed in the same message). -1 where none is left."""
         buf = self.buffers
         needed = len(keys) - int((~buf.in_use).sum())
         if needed > 0:
-            used = np.flatnonzero(buf.in_use)
+            evictable = buf.in_use.copy()
+            evictable[protect] = False
+            used = np.flatnonzero(evictable)
             oldest = used[np.argsort(buf.last_stamp[used], kind="stable")[:needed]]
             detail = f"more than max_tracks = {buf.capacity} tracks: forgot the longest-unseen"
             self.reject("evicted_max_tracks", len(oldest), detail, now_ns)
@@ -497,11 +538,21 @@ class PredictionService:
     def tick(self, now_ns: int) -> TickResult:
         """Predict with the steps that end at ``now_ns - tick_delay_s`` (``now_ns``: the timer's scheduled time)."""
         now_ns = int(now_ns)
+        start = time.perf_counter()
         self._clock_jumped_back(now_ns, self._last_tick_ns, "timer")
+        stale_ns = round(self.config.stale_timeout_s * 1e9)
+        buf = self.buffers
+        if self._last_tick_ns is not None and now_ns - self._last_tick_ns > stale_ns:
+            self._silence_warned = True  # this warning explains the silence too
+            self.log(logging.WARNING, f"no tick for {(now_ns - self._last_tick_ns) / 1e9:.1f} s (clock jumped forward or the node "
+                     f"stalled): {len(buf)} tracks older than stale_timeout_s = {self.config.stale_timeout_s} s are forgotten")
+        elif self._last_receive_ns is not None and now_ns - self._last_receive_ns > stale_ns and not self._silence_warned:
+            self._silence_warned = True
+            self.log(logging.WARNING, f"no tracks message for {(now_ns - self._last_receive_ns) / 1e9:.1f} s: tracks are forgotten "
+                     "after stale_timeout_s; predicting again when tracks arrive")
         self._last_tick_ns = now_ns
         stamp_ns = now_ns - self._delay_ns
-        buf = self.buffers
-        stale = buf.in_use & (stamp_ns - buf.last_stamp >= round(self.config.stale_timeout_s * 1e9))
+        stale = buf.in_use & (stamp_ns - buf.last_stamp >= stale_ns)
         if stale.any():
             self.skipped["stale_track"] += int(stale.sum())
         buf.release(np.flatnonzero(stale))
@@ -513,8 +564,12 @@ class PredictionService:
         in_window = observed_mask(history).any(axis=0)
         slots, history = slots[in_window], history[:, in_window]
         nodes = self._usable_obstacle_nodes(now_ns)
+        buffers_s = time.perf_counter() - start
         pred = self.predictor.predict(history, nodes, use_obstacles=nodes is not None)
-        predicted = pred.predicted
+        self.tick_timings = {"buffers": buffers_s, **self.predictor.timings}
+        finite = np.isfinite(pred.paths[: self.config.num_modes]).all(axis=(0, 1, 3))
+        self.reject("non_finite_prediction", int((pred.predicted & ~finite).sum()), "the model gave NaN/inf paths: not published", now_ns)
+        predicted = pred.predicted & finite
         p_slots = slots[predicted]
         ids = buf.ids[p_slots]
         namespaces = np.asarray(buf.namespaces, dtype=object)[buf.ns_index[slots]]

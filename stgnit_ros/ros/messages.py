@@ -10,11 +10,18 @@ pedestrian, track key ``(ns, id)``, position ``pose.position`` in
 DELETE = track ended, DELETEALL = every track not (re-)added later in the same
 array ended. Only body markers (CUBE, SPHERE, CYLINDER, MESH_RESOURCE) are
 pedestrians; others (labels, arrows) are skipped and counted.
+
+Every ADD marker ends up either as an observation of the returned
+:class:`TrackUpdate` or in one of its counters: ``dropped["unknown_action"]``
+(other actions), ``skipped`` ``namespace_not_selected``, ``not_body_marker``,
+``duplicate_marker`` (a later marker of the same key in the array, ADD or
+DELETE, wins) or ``cleared_by_deleteall`` (a later DELETEALL takes it back).
 """
 
 from __future__ import annotations
 
 import array
+import copy
 from collections import Counter
 from collections.abc import Collection
 from typing import Any
@@ -22,7 +29,7 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, Pose, Quaternion
 from nav_msgs.msg import OccupancyGrid
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2, PointField
@@ -98,12 +105,15 @@ def track_update_from_markers(msg: Any, namespaces: Collection[str] = (ALL_NAMES
         action = m.action
         if action == DELETEALL:
             clear = True
+            if seen:
+                skipped["cleared_by_deleteall"] += len(seen)  # observations the DELETEALL takes back
             seen.clear()
             deleted.clear()
             continue
         key = (str(m.ns), int(m.id))
         if action == DELETE:
-            seen.pop(key, None)
+            if seen.pop(key, None) is not None:
+                skipped["duplicate_marker"] += 1  # an observation of the track the DELETE ends
             deleted.add(key)
         elif action != ADD:
             dropped["unknown_action"] += 1
@@ -129,15 +139,20 @@ def track_update_from_markers(msg: Any, namespaces: Collection[str] = (ALL_NAMES
 
 
 def track_markers_message(ids: np.ndarray, positions: np.ndarray, frame_id: str, stamp_ns: int, namespace: str = "people") -> MarkerArray:
-    """What a tracker publishes: one CYLINDER per pedestrian (``ids [N]``, ``positions [N, 2]``)."""
+    """What a tracker publishes: one CYLINDER per pedestrian (``ids [N]``, ``positions [N, 2]``).
+
+    The markers are shallow copies of one template (shared header, scale, colour; own pose).
+    """
     header = Header(frame_id=frame_id, stamp=ns_to_stamp(stamp_ns))
+    template = Marker(header=header, ns=namespace, id=0, type=CYLINDER, action=ADD)
+    template.scale.x, template.scale.y, template.scale.z = 0.5, 0.5, 1.7
+    template.color = ColorRGBA(r=0.2, g=0.5, b=1.0, a=0.8)
+    upright = Quaternion(w=1.0)
     markers = []
     for track_id, (x, y) in zip(np.asarray(ids).tolist(), np.asarray(positions, dtype=np.float64).reshape(-1, 2).tolist()):
-        m = Marker(header=header, ns=namespace, id=int(track_id), type=CYLINDER, action=ADD)
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, 0.85
-        m.pose.orientation.w = 1.0
-        m.scale.x, m.scale.y, m.scale.z = 0.5, 0.5, 1.7
-        m.color = ColorRGBA(r=0.2, g=0.5, b=1.0, a=0.8)
+        m = copy.copy(template)
+        m.id = int(track_id)
+        m.pose = Pose(position=Point(x=x, y=y, z=0.85), orientation=upright)
         markers.append(m)
     return MarkerArray(markers=markers)
 
@@ -193,23 +208,34 @@ def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray
     Point ``j`` is the position at ``header.stamp + (j + 1) * 0.4 s``; alpha falls
     with the mode rank. Tracks withdrawn since the previous tick get DELETE
     markers; ``lifetime_ns`` removes the rest if the node stops.
+
+    For speed (a tick builds K x P markers) the markers of one mode are shallow
+    copies of one template: they share their header, pose, scale, colour and
+    lifetime objects (read-only use, as in publishing, is unaffected).
     """
     header = Header(frame_id=result.frame_id, stamp=ns_to_stamp(result.stamp_ns))
     lifetime = ns_to_duration(lifetime_ns)
     markers = []
     n_modes = result.paths.shape[0]
-    ids = result.ids.tolist()
+    ids = [int(i) for i in result.ids.tolist()]
+    withdrawn = [int(i) for i in result.withdrawn_ids.tolist()]
+    xy = result.paths.transpose(0, 2, 1, 3).tolist()  # [K][P][T][2] Python floats
     for k in range(n_modes):
         ns = PATH_NAMESPACE.format(k=k)
         colour = ColorRGBA(r=PATH_COLOUR[0], g=PATH_COLOUR[1], b=PATH_COLOUR[2], a=float(0.6**k))
-        for p, track_id in enumerate(ids):
-            m = Marker(header=header, ns=ns, id=int(track_id), type=LINE_STRIP, action=ADD, lifetime=lifetime, color=colour)
-            m.pose.orientation.w = 1.0
-            m.scale.x = PATH_WIDTH_M
-            m.points = [Point(x=x, y=y, z=0.0) for x, y in result.paths[k, :, p].tolist()]
+        template = Marker(header=header, ns=ns, id=0, type=LINE_STRIP, action=ADD, lifetime=lifetime, color=colour)
+        template.pose.orientation.w = 1.0
+        template.scale.x = PATH_WIDTH_M
+        for track_id, path in zip(ids, xy[k]):
+            m = copy.copy(template)
+            m.id = track_id
+            m.points = [Point(x=x, y=y) for x, y in path]  # z = 0
             markers.append(m)
-        for track_id in result.withdrawn_ids.tolist():
-            markers.append(Marker(header=header, ns=ns, id=int(track_id), action=DELETE))
+        gone = Marker(header=header, ns=ns, id=0, action=DELETE)
+        for track_id in withdrawn:
+            m = copy.copy(gone)
+            m.id = track_id
+            markers.append(m)
     return MarkerArray(markers=markers)
 
 

@@ -61,6 +61,8 @@ class PredictorCallbacks:
         self.service = service
         self.name = name
         self.lifetime_ns = round(service.config.period_ns * LIFETIME_PERIODS)
+        #: Seconds per stage of the last tick: the service's stages and ``messages`` (building both outputs).
+        self.tick_timings: dict[str, float] = {}
         self._reported: Health | None = None
 
     def _guard(self, what: str, now_ns: int, fn: Any) -> Any:
@@ -95,7 +97,10 @@ class PredictorCallbacks:
 
         def run() -> tuple[TickResult, MarkerArray, PointCloud2]:
             result = self.service.tick(tick_ns)
-            return result, predicted_paths_message(result, self.lifetime_ns), predicted_points_message(result)
+            built = time.perf_counter()
+            out = result, predicted_paths_message(result, self.lifetime_ns), predicted_points_message(result)
+            self.tick_timings = {**self.service.tick_timings, "messages": time.perf_counter() - built}
+            return out
 
         out = self._guard("tick", tick_ns, run)
         self.service.record_latency(time.perf_counter() - start)
