@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 DATA ?= ../shared/data
 OUT ?= out
 
-.PHONY: setup demo test lint eval clean
+.PHONY: setup demo test lint eval bench clean
 
 setup: $(STAMP)
 
@@ -38,6 +38,11 @@ lint: setup
 
 eval: setup
 	$(VENV)/bin/stgnit-eval --data-root $(DATA) --out $(OUT)/eval
+
+# Latency of the node's timer tick (issue 5): prints the table, writes bench-results.json and bench-details.json.
+BENCH_ARGS ?=
+bench: setup
+	$(VENV)/bin/stgnit-bench --out bench-results.json --details bench-details.json $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log $(OUT)

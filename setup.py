@@ -29,6 +29,7 @@ setup(
             "stgnit-eval = stgnit_ros.tools.evaluate:main",
             "stgnit-replay = stgnit_ros.bags.replay:main",
             "stgnit-convert = stgnit_ros.bags.convert:main",
+            "stgnit-bench = stgnit_ros.tools.bench:main",
             "predictor = stgnit_ros.ros.node:main",
         ],
     },

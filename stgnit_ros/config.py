@@ -42,6 +42,12 @@ class ModelConfig:
     #: Pairs farther apart than this (metres, at every common step) get no edge.
     #: None = fully connected as in the paper.
     edge_radius: float | None = None
+    #: The same for pairs of a pedestrian and a static obstacle node (None = ``edge_radius``).
+    #: Our option for speed: an obstacle cell matters to the people near it (docs/speed.md).
+    obstacle_edge_radius: float | None = None
+    #: The radii apply to scenes with at least this many pedestrians; smaller scenes stay
+    #: fully connected (cheap, and what the models were trained on). 0 = every scene.
+    edge_radius_min_pedestrians: int = 0
 
 
 @dataclass

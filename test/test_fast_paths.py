@@ -30,13 +30,14 @@ def reference_pass(predictor: TwoPassPredictor, history: np.ndarray, predict: np
     """``[K, T_pred, N, 2]`` world paths of one scene, computed the plain way."""
     scene, order = prepare_scene(history, predict, predictor.config.ordering, obstacles)
     model = predictor.model
-    saved = model.config.edge_radius
-    model.config = replace(model.config, edge_radius=predictor.config.model.edge_radius)
+    saved = model.config
+    used = predictor.config.model
+    model.config = replace(saved, edge_radius=used.edge_radius, obstacle_edge_radius=used.obstacle_edge_radius)
     try:
         with torch.enable_grad():
             out = model(collate([scene]))[0].detach().numpy().astype(np.float64)
     finally:
-        model.config = replace(model.config, edge_radius=saved)
+        model.config = saved
     paths = out[:, :, inverse_permutation(order)[: history.shape[1]]] + scene.origin
     paths[:, :, ~predict] = np.nan
     return paths
@@ -74,7 +75,7 @@ def scenes(count: int) -> list[np.ndarray]:
     return out
 
 
-@pytest.mark.parametrize("variant", ["default", "velocity_prior", "radius", "no_codes"])
+@pytest.mark.parametrize("variant", ["default", "velocity_prior", "radius", "obstacle_radius", "no_codes"])
 def test_two_pass_predictor_equals_the_definition(variant: str) -> None:
     torch.manual_seed(1)
     model_cfg = ModelConfig(velocity_prior=variant == "velocity_prior", use_codes=variant != "no_codes")
@@ -82,6 +83,8 @@ def test_two_pass_predictor_equals_the_definition(variant: str) -> None:
     predictor = TwoPassPredictor(STGNIT(model_cfg), config)
     if variant == "radius":
         predictor.config = replace(config, model=replace(model_cfg, edge_radius=2.5))
+    if variant == "obstacle_radius":
+        predictor.config = replace(config, model=replace(model_cfg, edge_radius=None, obstacle_edge_radius=1.0))
     grid = ObstacleNodes(pillars(0), config.obstacles)
     hists = scenes(6)
     nodes = [grid if s % 3 != 2 else None for s in range(len(hists))]

@@ -4,7 +4,7 @@ import torch
 from stgnit_ros.config import ModelConfig, OrderingConfig
 from stgnit_ros.core.graph import collate
 from stgnit_ros.core.history import prediction_condition
-from stgnit_ros.core.model import STGNIT, best_of_k_ade_loss
+from stgnit_ros.core.model import STGNIT, best_of_k_ade_loss, connected_pairs
 from stgnit_ros.core.predictor import prepare_scene
 from test.conftest import walking_scene
 
@@ -63,3 +63,21 @@ def test_velocity_prior_starts_at_constant_velocity():
     steps = np.arange(1, 13)[:, None, None]
     expected = scene.last_position[None] + steps * scene.last_velocity[None]
     np.testing.assert_allclose(out, expected, atol=1e-5)
+
+
+def test_edge_radii_cut_far_pairs_and_keep_near_ones():
+    # Pedestrians at x = 0, 3, 10 (static, seen throughout), one obstacle at x = 1.
+    hist = np.zeros((8, 3, 2))
+    hist[:, :, 0] = [0.0, 3.0, 10.0]
+    scene, order = prepare_scene(hist, prediction_condition(hist), OrderingConfig(enabled=False), obstacles=np.array([[1.0, 0.0]]))
+    batch = collate([scene])
+
+    def pairs(radius, obstacle_radius):
+        """Pairs as input indices (pedestrians 0, 1, 2, obstacle 3)."""
+        return {(int(order[i]), int(order[j])) for _, i, j in connected_pairs(batch, radius, obstacle_radius).tolist()}
+
+    everything = {(i, j) for i in range(4) for j in range(4) if i != j}
+    assert pairs(None, None) == everything
+    assert pairs(5.0, None) == {(0, 1), (1, 0), (0, 3), (3, 0), (1, 3), (3, 1)}  # 10 m away: no edge; obstacle as the others
+    assert pairs(5.0, 1.5) == {(0, 1), (1, 0), (0, 3), (3, 0)}  # the obstacle keeps the pedestrian 1 m away only
+    assert pairs(None, 1.5) == {(0, 1), (1, 0), (0, 2), (2, 0), (1, 2), (2, 1), (0, 3), (3, 0)}

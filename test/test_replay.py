@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -117,13 +118,21 @@ def independent_history(steps: list[TrackStep], t0_end: int) -> tuple[np.ndarray
     return ids, hist
 
 
-def check_replay_equals_core(bag_path: Path, checkpoint: Path, out: Path, max_ticks: int = 40) -> int:
-    """Replay ``bag_path``; every published path equals the core predictor on independently built histories."""
-    result = replay(bag_path, ServiceConfig(model_path=str(checkpoint)), out)
+def check_replay_equals_core(bag_path: Path, checkpoint: Path, out: Path, max_ticks: int = 40, edge_radius: float | None = None) -> int:
+    """Replay ``bag_path``; every published path equals the core predictor on independently built histories.
+
+    ``edge_radius``: the node's parameter (None = its default); the core predictor gets the node's radii
+    (the node's parameters override the checkpoint's, 0 = fully connected).
+    """
+    config = ServiceConfig(model_path=str(checkpoint))
+    if edge_radius is not None:
+        config = replace(config, edge_radius=edge_radius, edge_radius_min_tracks=0)
+    result = replay(bag_path, config, out)
     bag = read_bag(bag_path)
     steps = track_steps(bag)
     grid = bag_grid(bag)
     predictor = TwoPassPredictor.load(checkpoint)
+    predictor.config = replace(predictor.config, model=replace(predictor.config.model, **config.graph_limits()))
     assert predictor.config.obstacles == ObstacleConfig() and predictor.config.ordering.enabled  # = the node's defaults
     frame = next(m.message.markers[0].header.frame_id for m in bag.on(TRACKS_TOPIC) if m.message.markers)
     nodes = ObstacleNodes(grid, predictor.config.obstacles) if grid is not None and grid.frame_id == frame else None
@@ -146,8 +155,9 @@ def check_replay_equals_core(bag_path: Path, checkpoint: Path, out: Path, max_ti
     return compared
 
 
-def test_replay_equals_the_core_predictor(written_bag: Path, small_checkpoint: Path, tmp_path: Path) -> None:
-    assert check_replay_equals_core(written_bag, small_checkpoint, tmp_path / "out.mcap") >= 20
+@pytest.mark.parametrize("edge_radius", [None, 0.0, 2.0])
+def test_replay_equals_the_core_predictor(written_bag: Path, small_checkpoint: Path, tmp_path: Path, edge_radius: float | None) -> None:
+    assert check_replay_equals_core(written_bag, small_checkpoint, tmp_path / "out.mcap", edge_radius=edge_radius) >= 20
 
 
 @pytest.mark.parametrize("bag_path", bundled_bags(), ids=lambda p: p.name)

@@ -6,16 +6,16 @@ timer ticks run as fast as the CPU allows. A small random-init model keeps the
 cost down: this is about the node's memory, buffers and deadline accounting,
 not the model (the benchmark times the real one).
 
-"No tick over budget" cannot be a wall-clock assertion on a shared machine. The
-test checks the node's own deadline-miss counter against the tick durations
-the node measured (a miss = a tick callback longer than one period), prints
-those durations, and allows a miss in at most 1 % of the ticks (a tick here
-takes a few milliseconds of a 400 ms budget, so a miss means the machine
-stalled the process).
+"No tick over budget" is asserted on the CPU time of each tick (``time.thread_time``):
+no tick may use more CPU than one period. Wall-clock time on a shared machine
+also counts the time other processes hold the core, so it is only reported,
+and the node's own deadline-miss counter is checked to count exactly the ticks
+whose measured wall time exceeded the period.
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -97,7 +97,7 @@ def test_soak_200_tracks_10_minutes_with_churn(tiny_checkpoint: Path, record_pro
     tracker = ChurningTracker()
     period = config.period_ns
     next_tick = START + round(config.tick_delay_s * 1e9)
-    latencies, predicted, held, rss_per_minute = [], [], [], []
+    latencies, cpu_s, predicted, held, rss_per_minute = [], [], [], [], []
     rss_start = None
     t = START
     end = START + MINUTES * 60 * 1_000_000_000
@@ -107,7 +107,9 @@ def test_soak_200_tracks_10_minutes_with_churn(tiny_checkpoint: Path, record_pro
         tracker.step(TRACKER_DT * 1e-9)
         cb.on_tracks(tracker.message(t), t)
         while next_tick <= t:
+            cpu = time.thread_time()
             out = cb.on_tick(next_tick)
+            cpu_s.append(time.thread_time() - cpu)
             assert out is not None, dict(service.dropped)
             latencies.append(service.latencies[-1])  # what the node measured for its deadline accounting
             predicted.append(len(out[0].ids))
@@ -123,6 +125,7 @@ def test_soak_200_tracks_10_minutes_with_churn(tiny_checkpoint: Path, record_pro
     summary = (
         f"soak: {len(lat_ms)} ticks, tick p50 {np.percentile(lat_ms, 50):.1f} ms, p99 {np.percentile(lat_ms, 99):.1f} ms, "
         f"max {lat_ms.max():.1f} ms (budget {period / 1e6:.0f} ms), deadline misses {service.deadline_misses}; "
+        f"CPU per tick p50 {1e3 * np.median(cpu_s):.1f} ms, max {1e3 * max(cpu_s):.1f} ms; "
         f"RSS {rss_start:.1f} MB at 1 min, {rss_end:.1f} MB at {MINUTES} min; tracks held max {max(held)} (max_tracks {MAX_TRACKS}); "
         f"{tracker.appeared} tracks appeared, evicted {service.dropped.get('evicted_max_tracks', 0)}, "
         f"forgotten stale {service.skipped.get('stale_track', 0)}; RSS each minute (MB): {[round(r) for r in rss_per_minute]}"
@@ -132,7 +135,7 @@ def test_soak_200_tracks_10_minutes_with_churn(tiny_checkpoint: Path, record_pro
     assert len(lat_ms) == MINUTES * 60 * 1e9 // period
     # The node's deadline counter counts exactly the ticks longer than a period ...
     assert service.deadline_misses == misses_measured
-    assert service.deadline_misses <= 0.01 * len(lat_ms)  # ... and there are (almost) none
+    assert max(cpu_s) < period * 1e-9  # no tick over budget (CPU time: what the tick itself costs)
     # Buffers bounded, memory flat.
     assert max(held) <= MAX_TRACKS and service.buffers.capacity == MAX_TRACKS
     assert (service.buffers.positions.shape, service.buffers.stamps.shape) == capacity_arrays

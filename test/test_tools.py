@@ -5,7 +5,7 @@ import json
 import torch
 
 from stgnit_ros.core.predictor import TwoPassPredictor
-from stgnit_ros.tools import evaluate, train
+from stgnit_ros.tools import bench, evaluate, train
 
 
 def test_train_then_eval_on_a_subset(data_root, tmp_path, capsys):
@@ -61,3 +61,20 @@ def test_config_overrides_are_checked(tmp_path):
         assert "nope" in str(err)
     else:
         raise AssertionError("unknown key accepted")
+
+
+def test_bench_writes_the_rows_it_prints(small_checkpoint, tmp_path, capsys):
+    out, details = tmp_path / "bench-results.json", tmp_path / "bench-details.json"
+    args = ["--ticks", "3", "--n", "10,50", "--threads", "1", "--model-path", str(small_checkpoint),
+            "--out", str(out), "--details", str(details)]
+    assert bench.main(args) == 0
+    rows = json.loads(out.read_text())
+    keys = {"model", "n", "map", "threads", "p50_ms", "p99_ms", "peak_rss_mb"}
+    assert all(set(r) == keys for r in rows)
+    # Every model at every size, with and without the map; positive latencies and memory.
+    assert {(r["model"], r["n"], r["map"]) for r in rows} == {(m, n, mp) for m in bench.MODELS for n in (10, 50) for mp in (False, True)}
+    assert all(0 < r["p50_ms"] <= r["p99_ms"] and r["peak_rss_mb"] > 0 for r in rows)
+    shares = [d["shares"] for d in json.loads(details.read_text())["rows"] if d["model"] == "stgnit" and d["map"]]
+    assert all(s["pass2"] > 0 and abs(sum(s.values()) - 1) < 0.05 for s in shares)  # the second pass ran with the map
+    printed = capsys.readouterr().out
+    assert "| threads | map | n |" in printed and "goal p99 <= 50 ms at 50 pedestrians" in printed

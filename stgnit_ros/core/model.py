@@ -223,7 +223,8 @@ class STGNIT(nn.Module):
     # -- graph helpers ---------------------------------------------------
     def connected_pairs(self, batch: GraphBatch) -> torch.Tensor:
         """``[P, 3]`` (b, i, j) of the edges the network uses (radius: the model's ``edge_radius``)."""
-        return connected_pairs(batch, self.config.edge_radius)
+        cfg = self.config
+        return connected_pairs(batch, cfg.edge_radius, cfg.obstacle_edge_radius, cfg.edge_radius_min_pedestrians)
 
     # -- stages (forward = encode_nodes -> encode_edges -> decode) --------
     def encode_nodes(self, features: torch.Tensor, codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -312,23 +313,35 @@ def _node_rows(t: torch.Tensor) -> torch.Tensor:
     return t.permute(0, 2, 1, 3).reshape(b * n, t_len, d)
 
 
-def connected_pairs(batch: GraphBatch, radius: float | None) -> torch.Tensor:
+def connected_pairs(
+    batch: GraphBatch, radius: float | None, obstacle_radius: float | None = None, min_pedestrians: int = 0
+) -> torch.Tensor:
     """``[P, 3]`` (b, i, j), lexicographic, of the edges: real nodes, not self, not obstacle-obstacle,
-    and, with ``radius`` (metres), within it at some step where both are observed (None = all)."""
+    and, with ``radius`` (metres), within it at some step where both are observed (None = all).
+    ``obstacle_radius`` does the same for pedestrian-obstacle pairs (None = ``radius``). The radii
+    apply only to scenes with at least ``min_pedestrians`` pedestrians (the others are fully connected)."""
     m = batch.node_mask
     valid = m.unsqueeze(-1) & m.unsqueeze(-2)
     n = m.shape[1]
     valid &= ~torch.eye(n, dtype=torch.bool, device=m.device)
     obst = batch.is_obstacle
+    with_obstacle = obst.unsqueeze(-1) | obst.unsqueeze(-2)  # [B, N, N]
     valid &= ~(obst.unsqueeze(-1) & obst.unsqueeze(-2))
-    if radius is not None:
+    if obstacle_radius is None:
+        obstacle_radius = radius
+    if radius is not None or obstacle_radius is not None:
         pos = batch.features[..., :2]
         seen = batch.codes[..., 0] > 0
         b, t_len = pos.shape[:2]
         flat = pos.reshape(b * t_len, n, 2)
         d = torch.cdist(flat, flat, compute_mode="donot_use_mm_for_euclid_dist").reshape(b, t_len, n, n)  # [B, T, N, N]
+        inf = float("inf")
+        limit = torch.where(with_obstacle, inf if obstacle_radius is None else obstacle_radius, inf if radius is None else radius)
+        if min_pedestrians > 0:
+            crowded = (m & ~obst).sum(dim=1) >= min_pedestrians  # [B]
+            limit = torch.where(crowded[:, None, None], limit, inf)
         both = seen.unsqueeze(-1) & seen.unsqueeze(-2)
-        near = ((d <= radius) & both).any(dim=1)
+        near = ((d <= limit.unsqueeze(1)) & both).any(dim=1) | torch.isinf(limit)  # no limit: every pair, seen together or not
         valid &= near
     return valid.nonzero()
 

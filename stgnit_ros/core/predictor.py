@@ -160,7 +160,8 @@ class TwoPassPredictor:
         model = self.model
         feats, codes = batch.features, batch.codes
         b, t_len, n, _ = feats.shape
-        pairs = connected_pairs(batch, self.config.model.edge_radius)
+        cfg = self.config.model
+        pairs = connected_pairs(batch, cfg.edge_radius, cfg.obstacle_edge_radius, cfg.edge_radius_min_pedestrians)
         if reuse is None:
             nodes, hidden = model.encode_all_nodes(feats, codes)
             return Encodings(nodes, hidden, pairs, model.encode_edges(feats, codes, pairs))

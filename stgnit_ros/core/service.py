@@ -22,6 +22,7 @@ input, warned about at most once per ``WARN_THROTTLE_S`` per reason.
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import time
@@ -65,6 +66,18 @@ def _param(default: Any, description: str, lo: float | None = None, hi: float | 
     return field(default=default, metadata=meta)
 
 
+def freeze_startup_heap() -> None:
+    """Take what exists now (torch, the model, rclpy) out of the garbage collector's full collections.
+
+    A full (generation 2) collection walks every tracked object: with torch and
+    rclpy loaded that is over 200 000 objects and about 120 ms on a 2-core
+    machine, every few hundred ticks: a p99 of 120 ms for a 5 ms tick
+    (``stgnit-bench``). After ``gc.freeze()`` it walks only what was made later.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 @dataclass
 class ServiceConfig:
     """Settings of the predictor node; one field per ROS parameter (``config/predictor.yaml``)."""
@@ -84,9 +97,23 @@ class ServiceConfig:
     torch_threads: int = _param(1, "torch CPU threads", 1, 64)
     tick_delay_s: float = _param(0.1, "ticks predict with the steps that ended this long (s) before them: late detections count", 0.0, 0.4)
     edge_radius: float = _param(
-        10.0, "m: pairs farther apart than this at every step both are seen get no edge (cost linear in the tracks); "
-        "0 = fully connected (the paper); overrides the checkpoint's setting (docs/speed.md)", 0.0, 100.0,
+        6.0, "m: in crowded scenes, pairs farther apart than this at every step both are seen get no edge (cost linear "
+        "in the tracks); 0 = fully connected (the paper); overrides the checkpoint's setting (docs/speed.md)", 0.0, 100.0,
     )
+    obstacle_edge_radius: float = _param(
+        3.0, "m: the same for pairs of a pedestrian and an obstacle node; 0 = as edge_radius (docs/speed.md)", 0.0, 100.0,
+    )
+    edge_radius_min_tracks: int = _param(
+        24, "the edge radii apply to scenes with at least this many tracks in the window; smaller ones stay fully "
+        "connected (docs/speed.md)", 0, 100000,
+    )
+
+    def graph_limits(self) -> dict[str, Any]:
+        """The edge settings as ``ModelConfig`` fields (``edge_radius``, ``obstacle_edge_radius``,
+        ``edge_radius_min_pedestrians``; None = no limit)."""
+        radius = self.edge_radius or None
+        return {"edge_radius": radius, "obstacle_edge_radius": self.obstacle_edge_radius or radius,
+                "edge_radius_min_pedestrians": self.edge_radius_min_tracks}
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -347,19 +374,18 @@ class PredictionService:
             cell_size=predictor.config.obstacles.cell_size,
             occupied_threshold=config.occupied_threshold,
         )
-        trained_radius = predictor.config.model.edge_radius
-        radius = config.edge_radius if config.edge_radius > 0 else None
+        limits = config.graph_limits()
+        trained = {k: getattr(predictor.config.model, k) for k in limits}
         predictor.config = replace(
             predictor.config,
-            model=replace(predictor.config.model, edge_radius=radius),
+            model=replace(predictor.config.model, **limits),
             ordering=replace(predictor.config.ordering, enabled=config.use_clustering),
             obstacles=obstacles,
         )
         self.predictor = predictor
         self.log = log or _python_log
-        if radius != trained_radius:
-            self.log(logging.INFO, f"edge_radius {radius or 'none (fully connected)'} overrides the checkpoint's "
-                     f"{trained_radius or 'none (fully connected)'}")
+        if limits != trained:
+            self.log(logging.INFO, f"edges: {limits} (node parameters) instead of the checkpoint's {trained}")
         self.buffers = TrackBuffers(config.max_tracks)
         self.step_ns = step_ns()
         self.tracks_frame: str | None = None
@@ -397,7 +423,9 @@ class PredictionService:
             predictor = TwoPassPredictor.load(path, config.device)
         except (RuntimeError, AssertionError) as exc:  # bad device or file
             raise RuntimeError(f"cannot load {path} on device {config.device!r}: {exc}") from exc
-        return cls(config, predictor, log)
+        service = cls(config, predictor, log)
+        freeze_startup_heap()
+        return service
 
     # --- logging and counting -------------------------------------------------
 

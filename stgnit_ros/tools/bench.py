@@ -21,7 +21,7 @@ stage).
 
 Edge radius (accuracy and latency)::
 
-    stgnit-bench radius --scene univ --max-windows 300 --radii 0,2,3,4,6
+    stgnit-bench radius --scene univ --max-windows 300 --radii 0,10,10/2,6/2,4/2
 
 evaluates one trained checkpoint on an ETH/UCY test scene (the evaluation's
 windows and minADE_3 / minFDE_3) with the edge radius overridden at inference
@@ -49,7 +49,7 @@ from stgnit_ros.core.baselines import cvm
 from stgnit_ros.core.history import prediction_condition
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.predictor import Prediction, TwoPassPredictor, save_checkpoint
-from stgnit_ros.core.service import PredictionService, ServiceConfig
+from stgnit_ros.core.service import PredictionService, ServiceConfig, freeze_startup_heap
 
 MODELS = ("stgnit", "stgnit_first_pass", "cvm")
 STAGES = ("buffers", "graph", "dbscan", "pass1", "obstacles", "pass2", "messages")
@@ -76,13 +76,12 @@ def machine_header() -> list[str]:
     """Lines describing the machine and how busy it is now."""
     load = os.getloadavg()
     cores = os.cpu_count() or 1
-    lines = [
+    return [
         f"machine: {cpu_model()}, {cores} logical cores; Python {platform.python_version()}, torch {torch.__version__}",
         f"load average (1, 5, 15 min): {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} on {cores} cores"
         + ("  ** BUSY: other processes compete for the CPU, figures are pessimistic **" if load[0] > 0.5 * cores else ""),
         f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}",
     ]
-    return lines
 
 
 def reset_peak_rss() -> bool:
@@ -215,6 +214,7 @@ class Row:
     obstacle_nodes: float
     cells_near_paths: int
     edge_radius: float
+    obstacle_edge_radius: float
     ticks: int
 
     def result(self) -> dict[str, Any]:
@@ -223,24 +223,30 @@ class Row:
                 "p50_ms": round(self.p50_ms, 3), "p99_ms": round(self.p99_ms, 3), "peak_rss_mb": round(self.peak_rss_mb, 1)}
 
 
-def make_service(model: str, model_path: Path, threads: int, edge_radius: float) -> PredictionService:
-    """A service as the node builds it, for one benchmark model."""
+def make_service(model: str, model_path: Path, threads: int, radius: tuple[float, float] | None, min_tracks: int = 0) -> PredictionService:
+    """A service as the node builds it, for one benchmark model.
+
+    ``radius``: edge radii (pedestrians, obstacles) applied from ``min_tracks`` tracks on; None = the node's defaults.
+    """
+    config = ServiceConfig(model_path=str(model_path), torch_threads=threads, use_obstacles=model == "stgnit")
+    if radius is not None:
+        config = replace(config, edge_radius=radius[0], obstacle_edge_radius=radius[1], edge_radius_min_tracks=min_tracks)
     if model == "cvm":
-        config = ServiceConfig(model_path=str(model_path), num_modes=1, torch_threads=threads, use_obstacles=False, edge_radius=edge_radius)
-        return PredictionService(config, CVMPredictor(), log=lambda level, text: None)  # type: ignore[arg-type]
-    config = ServiceConfig(model_path=str(model_path), torch_threads=threads, use_obstacles=model == "stgnit", edge_radius=edge_radius)
+        service = PredictionService(replace(config, num_modes=1), CVMPredictor(), log=lambda level, text: None)  # type: ignore[arg-type]
+        freeze_startup_heap()  # as from_config does
+        return service
     return PredictionService.from_config(config, log=lambda level, text: None)
 
 
-def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_path: Path, edge_radius: float,
-            density: float, seed: int = 0) -> Row:
+def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_path: Path, radius: tuple[float, float] | None,
+            density: float, seed: int = 0, min_tracks: int = 0) -> Row:
     """Time ``ticks`` timer ticks of one configuration (see the module docstring)."""
     from stgnit_ros.ros.messages import occupancy_grid_message, track_markers_message
     from stgnit_ros.ros.node import PredictorCallbacks
 
     torch.set_num_threads(threads)
     reset_peak_rss()
-    service = make_service(model, model_path, threads, edge_radius)
+    service = make_service(model, model_path, threads, radius, min_tracks)
     callbacks = PredictorCallbacks(service)
     crowd = Crowd(n, density, seed)
     period = service.config.period_ns
@@ -294,7 +300,7 @@ def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_
         model_p50_ms=float(np.percentile(model_ms, 50)), shares=shares,
         stage_p50_ms={s: float(np.percentile(v, 50)) for s, v in stages.items()},
         ingest_p50_ms=float(np.percentile(ingest_ms, 50)), obstacle_nodes=float(np.mean(obstacles)), cells_near_paths=near,
-        edge_radius=service.config.edge_radius, ticks=len(lat),
+        edge_radius=service.config.edge_radius, obstacle_edge_radius=service.config.obstacle_edge_radius, ticks=len(lat),
     )
 
 
@@ -322,20 +328,19 @@ def _cell(r: Row | None, ref: float | None) -> str:
 
 
 def format_table(rows: list[Row]) -> str:
+    """The Markdown table: one line per (threads, map, n), the three models side by side."""
     by = {(r.model, r.n, r.map, r.threads): r for r in rows}
     head = ("| threads | map | n | STGN-IT p50 / p99 ms | model-only p50 | first pass p50 / p99 (x of STGN-IT) | CVM p50 / p99 (x) "
             "| peak RSS MB | obstacle nodes | shares: buffers / graph / DBSCAN / pass 1 / obstacles / pass 2 / messages |")
     lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
-    keys = sorted({(r.threads, r.map, r.n) for r in rows})
-    for thr, mp, n in keys:
+    for thr, mp, n in sorted({(r.threads, r.map, r.n) for r in rows}):
         s, f, c = by.get(("stgnit", n, mp, thr)), by.get(("stgnit_first_pass", n, mp, thr)), by.get(("cvm", n, mp, thr))
         ref = s.p50_ms if s else None
         main = s or f or c
         shares = " / ".join(f"{100 * s.shares[k]:.0f}" for k in STAGES) + " %" if s else "-"
         lines.append(
             f"| {thr} | {'yes' if mp else 'no'} | {n} | {_cell(s, None)} | {f'{s.model_p50_ms:.1f}' if s else '-'} | {_cell(f, ref)} "
-            f"| {_cell(c, ref)} "
-            f"| {main.peak_rss_mb:.0f} | {f'{s.obstacle_nodes:.0f}' if s else '-'} | {shares} |"
+            f"| {_cell(c, ref)} | {main.peak_rss_mb:.0f} | {f'{s.obstacle_nodes:.0f}' if s else '-'} | {shares} |"
         )
     return "\n".join(lines)
 
@@ -360,10 +365,10 @@ def resolve_model(path: Path | None, note: list[str]) -> Path:
         return default
     import tempfile
 
-    tmp = Path(tempfile.mkdtemp(prefix="stgnit_bench_")) / "random.pt"
-    torch.manual_seed(0)
     from stgnit_ros.core.model import STGNIT
 
+    tmp = Path(tempfile.mkdtemp(prefix="stgnit_bench_")) / "random.pt"
+    torch.manual_seed(0)
     save_checkpoint(tmp, STGNIT(ModelConfig()), StgnitConfig(), {"note": "random init for the benchmark"})
     note.append(f"{default} not found: timing a random-init model of the same architecture (latency does not depend on the weights)")
     return tmp
@@ -372,9 +377,11 @@ def resolve_model(path: Path | None, note: list[str]) -> Path:
 def latency_main(args: argparse.Namespace) -> int:
     notes: list[str] = []
     model_path = resolve_model(args.model_path, notes)
-    radius = ServiceConfig().edge_radius if args.edge_radius is None else args.edge_radius
+    default = ServiceConfig()
+    radius = args.edge_radius[0] if args.edge_radius else (default.edge_radius, default.obstacle_edge_radius)
+    min_tracks = default.edge_radius_min_tracks if args.min_tracks is None else args.min_tracks
     header = machine_header() + [
-        f"model: {model_path}; edge_radius {radius:g} m ({'fully connected' if radius == 0 else 'neighbourhood edges'}); "
+        f"model: {model_path}; edge radius {radius_name(radius)} from {min_tracks} tracks on; "
         f"crowd density {args.density:g} per m^2, 10 % whole-step occlusion gaps, 10 Hz tracker; {args.ticks} timed ticks per row",
         *notes,
     ]
@@ -384,11 +391,13 @@ def latency_main(args: argparse.Namespace) -> int:
         for with_map in (False, True):
             for n in args.n:
                 for model in args.models:
-                    row = run_row(model, n, with_map, threads, args.ticks, model_path, radius, args.density)
+                    row = run_row(model, n, with_map, threads, args.ticks, model_path, radius, args.density, min_tracks=min_tracks)
                     rows.append(row)
                     near = f", {row.cells_near_paths} occupied cells near the paths" if row.cells_near_paths else ""
                     print(f"  {model:17s} n={n:3d} map={'yes' if with_map else 'no ':3s} threads={threads}: p50 {row.p50_ms:7.1f} ms, "
                           f"p99 {row.p99_ms:7.1f} ms, peak RSS {row.peak_rss_mb:.0f} MB{near}", flush=True)
+    end = machine_header()[1]
+    print(f"at the end: {end}")
     print()
     print(format_table(rows))
     print()
@@ -401,7 +410,8 @@ def latency_main(args: argparse.Namespace) -> int:
     for line in goals(rows):
         print(line)
     args.out.write_text(json.dumps([r.result() for r in rows], indent=1) + "\n")
-    details = {"header": header, "rows": [r.__dict__ for r in rows]}
+    details = {"header": header + [f"at the end: {end}"], "rows": [r.__dict__ for r in rows]}
+    args.details.parent.mkdir(parents=True, exist_ok=True)
     args.details.write_text(json.dumps(details, indent=1) + "\n")
     print(f"wrote {args.out} and {args.details}")
     return 0
@@ -424,7 +434,8 @@ def radius_main(args: argparse.Namespace) -> int:
     predictor = TwoPassPredictor.load(path)
     trained = predictor.config.model.edge_radius
     print("\n".join(machine_header()))
-    print(f"checkpoint {path} (trained with edge_radius {trained}); scene {args.scene}, first {args.max_windows} windows per condition")
+    print(f"checkpoint {path} (trained with edge_radius {trained}); scene {args.scene}, first {args.max_windows} windows per condition; "
+          f"radii applied to windows with at least {args.min_tracks} pedestrians")
     recs = load_test_recordings(args.data_root, args.scene)
     base = predictor.config
     results = []
@@ -438,7 +449,9 @@ def radius_main(args: argparse.Namespace) -> int:
             nodes.append(cache.get(id(w.grid)) if w.grid is not None else None)
         n_nodes = np.array([w.history.shape[1] for w in ws])
         for radius in args.radii:
-            predictor.config = replace(base, model=replace(base.model, edge_radius=radius if radius > 0 else None))
+            edge, obstacle = radius
+            limits = {"edge_radius": edge or None, "obstacle_edge_radius": obstacle or None, "edge_radius_min_pedestrians": args.min_tracks}
+            predictor.config = replace(base, model=replace(base.model, **limits))
             t = time.perf_counter()
             preds = predictor.predict_many([w.history for w in ws], nodes, [w.predict for w in ws])
             secs = time.perf_counter() - t
@@ -452,20 +465,20 @@ def radius_main(args: argparse.Namespace) -> int:
     lat = {}
     for radius in args.radii:
         for n in args.latency_n:
-            row = run_row("stgnit", n, True, args.threads, args.latency_ticks, path, radius, args.density)
-            lat[(radius, n)] = row
+            lat[(radius, n)] = run_row("stgnit", n, True, args.threads, args.latency_ticks, path, radius, args.density,
+                                       min_tracks=args.min_tracks)
     print()
     print("| condition | edge radius | minADE_3 / minFDE_3 (m) | change vs fully connected | eval ms per window |"
           + "".join(f" tick p50 / p99 ms, n={n}, map |" for n in args.latency_n))
     print("|---|---|---|---|---|" + "---|" * len(args.latency_n))
     for r in results:
-        full = next(x for x in results if x["condition"] == r["condition"] and x["radius"] == 0) if 0 in args.radii else None
+        full = next(x for x in results if x["condition"] == r["condition"] and x["radius"] == (0, 0)) if (0, 0) in args.radii else None
         change = f"{100 * (r['ade'] / full['ade'] - 1):+.1f} % / {100 * (r['fde'] / full['fde'] - 1):+.1f} %" if full else "-"
-        name = "none (fully connected)" if r["radius"] == 0 else f"{r['radius']:g} m"
+        name = radius_name(r["radius"])
         ticks = "".join(f" {lat[(r['radius'], n)].p50_ms:.1f} / {lat[(r['radius'], n)].p99_ms:.1f} |" for n in args.latency_n)
         print(f"| {r['condition']} | {name} | {r['ade']:.3f} / {r['fde']:.3f} ({r['n']}) | {change} | {r['ms_per_window']:.1f} |{ticks}")
     if args.out:
-        args.out.write_text(json.dumps({"checkpoint": str(path), "scene": args.scene, "accuracy": results,
+        args.out.write_text(json.dumps({"checkpoint": str(path), "scene": args.scene, "header": machine_header(), "accuracy": results,
                                         "latency": [{"radius": k[0], "n": k[1], "p50_ms": v.p50_ms, "p99_ms": v.p99_ms}
                                                     for k, v in lat.items()]}, indent=1) + "\n")
         print(f"wrote {args.out}")
@@ -480,6 +493,23 @@ def _floats(text: str) -> list[float]:
     return [float(v) for v in text.split(",") if v]
 
 
+def _radii(text: str) -> list[tuple[float, float]]:
+    """``"0,10,10/2"`` -> ``[(0, 0), (10, 10), (10, 2)]`` (pedestrian pairs, pedestrian-obstacle pairs; metres, 0 = none)."""
+    pairs = []
+    for item in text.split(","):
+        if item:
+            edge, _, obstacle = item.partition("/")
+            pairs.append((float(edge), float(obstacle or edge)))
+    return pairs
+
+
+def radius_name(radius: tuple[float, float]) -> str:
+    """``(10, 2)`` -> ``"10 m / obstacles 2 m"``; ``(0, 0)`` -> ``"none (fully connected)"``."""
+    edge, obstacle = radius
+    name = f"{edge:g} m" if edge else "none (fully connected)"
+    return name if obstacle == edge else f"{name} / obstacles {obstacle:g} m"
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "radius":
@@ -490,11 +520,13 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--scene", default="univ")
         p.add_argument("--max-windows", type=int, default=300)
         p.add_argument("--conditions", type=lambda s: s.split(","), default=["p", "p-c"])
-        p.add_argument("--radii", type=_floats, default=[0.0, 2.0, 3.0, 4.0, 6.0], help="metres, 0 = fully connected")
+        p.add_argument("--radii", type=_radii, default=_radii("0,10,10/2,6/2,4/2"),
+                       help="edge radii in metres, 0 = fully connected; 'r/o': r for pedestrian pairs, o for pedestrian-obstacle pairs")
         p.add_argument("--weights", type=Path, help="folder with stgnit_<scene>.pt (default: the shipped weights)")
         p.add_argument("--model-path", type=Path, help="checkpoint (overrides --weights)")
         p.add_argument("--threads", type=int, default=1)
-        p.add_argument("--latency-n", type=_ints, default=[50, 200])
+        p.add_argument("--min-tracks", type=int, default=0, help="the radii apply to windows with at least this many pedestrians")
+        p.add_argument("--latency-n", type=_ints, default=[50, 200], help="pedestrians of the timed ticks ('' = none)")
         p.add_argument("--latency-ticks", type=int, default=50)
         p.add_argument("--density", type=float, default=0.25)
         p.add_argument("--out", type=Path, help="write the figures as JSON")
@@ -505,7 +537,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=_ints, default=[1, 2], help="torch threads")
     p.add_argument("--models", type=lambda s: s.split(","), default=list(MODELS))
     p.add_argument("--model-path", type=Path, help="checkpoint (default: the node's default model)")
-    p.add_argument("--edge-radius", type=float, help="m, 0 = fully connected (default: the node's default)")
+    p.add_argument("--edge-radius", type=_radii, help="m, 0 = fully connected, 'r/o' as in 'radius --radii' (default: the node's defaults)")
+    p.add_argument("--min-tracks", type=int, help="the radii apply from this many tracks on (default: the node's default)")
     p.add_argument("--density", type=float, default=0.25, help="pedestrians per m^2 (univ's busiest scenes: about 0.3)")
     p.add_argument("--out", type=Path, default=Path("bench-results.json"))
     p.add_argument("--details", type=Path, default=Path("bench-details.json"))
