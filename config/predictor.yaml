@@ -21,6 +21,6 @@
     track_namespaces: ["*"]     # marker namespaces that carry pedestrians; "*" = all
     torch_threads: 1            # torch CPU threads
     tick_delay_s: 0.1           # a tick predicts with the steps that ended this long before it (late detections still count)
-    edge_radius: 6.0            # m: in crowded scenes, pairs farther apart than this at every step both are seen get no edge; 0 = none (docs/speed.md)
-    obstacle_edge_radius: 3.0   # m: the same for pedestrian-obstacle pairs; 0 = as edge_radius
+    edge_radius: 4.0            # m: in crowded scenes, pairs farther apart than this at every step both are seen get no edge; 0 = none (docs/speed.md)
+    obstacle_edge_radius: 2.0   # m: the same for pedestrian-obstacle pairs; 0 = as edge_radius
     edge_radius_min_tracks: 24  # the radii apply from this many tracks in the window on; smaller scenes stay fully connected

@@ -32,7 +32,8 @@ def reference_pass(predictor: TwoPassPredictor, history: np.ndarray, predict: np
     model = predictor.model
     saved = model.config
     used = predictor.config.model
-    model.config = replace(saved, edge_radius=used.edge_radius, obstacle_edge_radius=used.obstacle_edge_radius)
+    model.config = replace(saved, edge_radius=used.edge_radius, obstacle_edge_radius=used.obstacle_edge_radius,
+                           edge_radius_min_pedestrians=used.edge_radius_min_pedestrians)
     try:
         with torch.enable_grad():
             out = model(collate([scene]))[0].detach().numpy().astype(np.float64)
@@ -75,7 +76,7 @@ def scenes(count: int) -> list[np.ndarray]:
     return out
 
 
-@pytest.mark.parametrize("variant", ["default", "velocity_prior", "radius", "obstacle_radius", "no_codes"])
+@pytest.mark.parametrize("variant", ["default", "velocity_prior", "radius", "obstacle_radius", "radius_when_crowded", "no_codes"])
 def test_two_pass_predictor_equals_the_definition(variant: str) -> None:
     torch.manual_seed(1)
     model_cfg = ModelConfig(velocity_prior=variant == "velocity_prior", use_codes=variant != "no_codes")
@@ -85,6 +86,9 @@ def test_two_pass_predictor_equals_the_definition(variant: str) -> None:
         predictor.config = replace(config, model=replace(model_cfg, edge_radius=2.5))
     if variant == "obstacle_radius":
         predictor.config = replace(config, model=replace(model_cfg, edge_radius=None, obstacle_edge_radius=1.0))
+    if variant == "radius_when_crowded":  # scenes of 2 to 27 tracks: the radii apply to some of them only
+        limits = {"edge_radius": 2.5, "obstacle_edge_radius": 1.0, "edge_radius_min_pedestrians": 12}
+        predictor.config = replace(config, model=replace(model_cfg, **limits))
     grid = ObstacleNodes(pillars(0), config.obstacles)
     hists = scenes(6)
     nodes = [grid if s % 3 != 2 else None for s in range(len(hists))]

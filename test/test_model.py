@@ -72,12 +72,16 @@ def test_edge_radii_cut_far_pairs_and_keep_near_ones():
     scene, order = prepare_scene(hist, prediction_condition(hist), OrderingConfig(enabled=False), obstacles=np.array([[1.0, 0.0]]))
     batch = collate([scene])
 
-    def pairs(radius, obstacle_radius):
+    def pairs(radius, obstacle_radius, min_pedestrians=0):
         """Pairs as input indices (pedestrians 0, 1, 2, obstacle 3)."""
-        return {(int(order[i]), int(order[j])) for _, i, j in connected_pairs(batch, radius, obstacle_radius).tolist()}
+        found = connected_pairs(batch, radius, obstacle_radius, min_pedestrians).tolist()
+        return {(int(order[i]), int(order[j])) for _, i, j in found}
 
     everything = {(i, j) for i in range(4) for j in range(4) if i != j}
     assert pairs(None, None) == everything
     assert pairs(5.0, None) == {(0, 1), (1, 0), (0, 3), (3, 0), (1, 3), (3, 1)}  # 10 m away: no edge; obstacle as the others
     assert pairs(5.0, 1.5) == {(0, 1), (1, 0), (0, 3), (3, 0)}  # the obstacle keeps the pedestrian 1 m away only
     assert pairs(None, 1.5) == {(0, 1), (1, 0), (0, 2), (2, 0), (1, 2), (2, 1), (0, 3), (3, 0)}
+    # The radii apply to scenes with at least min_pedestrians pedestrians (3 here).
+    assert pairs(5.0, 1.5, min_pedestrians=3) == pairs(5.0, 1.5)
+    assert pairs(5.0, 1.5, min_pedestrians=4) == everything

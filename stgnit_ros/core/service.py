@@ -97,11 +97,11 @@ class ServiceConfig:
     torch_threads: int = _param(1, "torch CPU threads", 1, 64)
     tick_delay_s: float = _param(0.1, "ticks predict with the steps that ended this long (s) before them: late detections count", 0.0, 0.4)
     edge_radius: float = _param(
-        6.0, "m: in crowded scenes, pairs farther apart than this at every step both are seen get no edge (cost linear "
+        4.0, "m: in crowded scenes, pairs farther apart than this at every step both are seen get no edge (cost linear "
         "in the tracks); 0 = fully connected (the paper); overrides the checkpoint's setting (docs/speed.md)", 0.0, 100.0,
     )
     obstacle_edge_radius: float = _param(
-        3.0, "m: the same for pairs of a pedestrian and an obstacle node; 0 = as edge_radius (docs/speed.md)", 0.0, 100.0,
+        2.0, "m: the same for pairs of a pedestrian and an obstacle node; 0 = as edge_radius (docs/speed.md)", 0.0, 100.0,
     )
     edge_radius_min_tracks: int = _param(
         24, "the edge radii apply to scenes with at least this many tracks in the window; smaller ones stay fully "
