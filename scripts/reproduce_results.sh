@@ -21,3 +21,17 @@ for bag in bags/sim_*/; do
   mkdir -p "$OUT/replay"
   "$BIN/stgnit-replay" "$bag" --json "$OUT/replay/$name.json" --png "$OUT/replay/$name.png" --out "$OUT/replay/$name"
 done
+# Speed (docs/speed.md): the node's tick at the defaults, then fully connected (the paper's graph).
+mkdir -p "$OUT/bench" "$OUT/edge_radius"
+"$BIN/stgnit-bench" --out "$OUT/bench/bench-results.json" --details "$OUT/bench/bench-details.json" | tee "$OUT/bench/bench.txt"
+"$BIN/stgnit-bench" --edge-radius 0 --min-tracks 0 --threads 1 --ticks 100 --models stgnit,stgnit_first_pass \
+  --out "$OUT/bench/fully-connected-results.json" --details "$OUT/bench/fully-connected-details.json" | tee "$OUT/bench/fully-connected.txt"
+# Edge radii on every evaluation window: in every window, then from 24 tracks on (the node's default rule).
+for scene in eth hotel univ zara1 zara2; do
+  "$BIN/stgnit-bench" radius --scene "$scene" --data-root ../shared/data --max-windows 100000 --conditions f,p,p-c \
+    --radii 0,10,10/3,10/2,6/3,6/2,4/2 --latency-n "" --out "$OUT/edge_radius/all_windows_$scene.json"
+  "$BIN/stgnit-bench" radius --scene "$scene" --data-root ../shared/data --max-windows 100000 --conditions f,p,p-c \
+    --radii 0,6/3,4/2 --min-tracks 24 --latency-n "" --out "$OUT/edge_radius/final_$scene.json"
+done
+"$BIN/stgnit-bench" radius --scene eth --data-root ../shared/data --max-windows 100000 --conditions f,p,p-c \
+  --radii 0,10/6,10/5,8/8,8/5,6/6,6/4 --latency-n "" --out "$OUT/edge_radius/all_windows_eth_more.json"

@@ -48,6 +48,20 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
 @pytest.fixture(scope="session")
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A random-init STGN-IT with 8-wide layers (seed 0): for tests of the node, not of the model."""
+    from stgnit_ros.config import ModelConfig, StgnitConfig
+    from stgnit_ros.core.model import STGNIT
+    from stgnit_ros.core.predictor import save_checkpoint
+
+    cfg = ModelConfig(gru_hidden=8, bigru_hidden=8, mlp_hidden=8)
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("tiny") / "tiny.pt"
+    save_checkpoint(path, STGNIT(cfg), StgnitConfig(model=cfg))
+    return path
+
+
+@pytest.fixture(scope="session")
 def small_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A randomly initialised STGN-IT checkpoint (seed 0) that ``TwoPassPredictor.load`` reads."""
     from stgnit_ros.config import ModelConfig, StgnitConfig

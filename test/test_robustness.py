@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from builtin_interfaces.msg import Time
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -23,10 +22,8 @@ from hypothesis.extra import numpy as hnp
 from nav_msgs.msg import OccupancyGrid
 from visualization_msgs.msg import Marker, MarkerArray
 
-from stgnit_ros.config import ModelConfig, StgnitConfig
-from stgnit_ros.core.model import STGNIT
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
-from stgnit_ros.core.predictor import TwoPassPredictor, save_checkpoint
+from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.core.service import MAX_COORDINATE_M, PredictionService, ServiceConfig
 from stgnit_ros.ros.messages import occupancy_grid_message, track_markers_message
 from stgnit_ros.ros.node import PredictorCallbacks
@@ -40,15 +37,6 @@ NOT_PER_MARKER = {"empty_array", "evicted_max_tracks"}
 ADD_SKIPPED = ("not_body_marker", "duplicate_marker", "cleared_by_deleteall", "namespace_not_selected")
 
 PROFILE = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
-
-
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    cfg = ModelConfig(gru_hidden=8, bigru_hidden=8, mlp_hidden=8)
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("tiny") / "tiny.pt"
-    save_checkpoint(path, STGNIT(cfg), StgnitConfig(model=cfg))
-    return path
 
 
 def callbacks_for(checkpoint: Path, **overrides) -> PredictorCallbacks:

@@ -19,14 +19,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
-import torch
 from builtin_interfaces.msg import Time
 from visualization_msgs.msg import Marker, MarkerArray
 
-from stgnit_ros.config import ModelConfig, StgnitConfig
-from stgnit_ros.core.model import STGNIT
-from stgnit_ros.core.predictor import save_checkpoint
 from stgnit_ros.core.service import PredictionService, ServiceConfig
 from stgnit_ros.ros.node import PredictorCallbacks
 
@@ -78,15 +73,6 @@ class ChurningTracker:
             m.header.stamp = stamp
             m.pose.position.x, m.pose.position.y = x, y
         return MarkerArray(markers=self.markers)
-
-
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    cfg = ModelConfig(gru_hidden=8, bigru_hidden=8, mlp_hidden=8)
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("tiny_soak") / "tiny.pt"
-    save_checkpoint(path, STGNIT(cfg), StgnitConfig(model=cfg))
-    return path
 
 
 def test_soak_200_tracks_10_minutes_with_churn(tiny_checkpoint: Path, record_property) -> None:

@@ -11,12 +11,7 @@ import logging
 from pathlib import Path
 
 import numpy as np
-import pytest
-import torch
 
-from stgnit_ros.config import ModelConfig, StgnitConfig
-from stgnit_ros.core.model import STGNIT
-from stgnit_ros.core.predictor import save_checkpoint
 from stgnit_ros.core.service import PredictionService, ServiceConfig, TickResult
 from stgnit_ros.ros.messages import track_markers_message
 from stgnit_ros.ros.node import PredictorCallbacks
@@ -36,15 +31,6 @@ class Log:
 
     def warnings(self) -> list[str]:
         return [t for lvl, t in self.records if lvl >= logging.WARNING]
-
-
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    cfg = ModelConfig(gru_hidden=8, bigru_hidden=8, mlp_hidden=8)
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("tiny_time") / "tiny.pt"
-    save_checkpoint(path, STGNIT(cfg), StgnitConfig(model=cfg))
-    return path
 
 
 def positions(t_ns: int) -> np.ndarray:

@@ -539,7 +539,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model-path", type=Path, help="checkpoint (default: the node's default model)")
     p.add_argument("--edge-radius", type=_radii, help="m, 0 = fully connected, 'r/o' as in 'radius --radii' (default: the node's defaults)")
     p.add_argument("--min-tracks", type=int, help="the radii apply from this many tracks on (default: the node's default)")
-    p.add_argument("--density", type=float, default=0.25, help="pedestrians per m^2 (univ's busiest scenes: about 0.3)")
+    p.add_argument("--density", type=float, default=0.25, help="pedestrians per m^2")
     p.add_argument("--out", type=Path, default=Path("bench-results.json"))
     p.add_argument("--details", type=Path, default=Path("bench-details.json"))
     args = p.parse_args(argv)
