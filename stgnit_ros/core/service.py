@@ -570,17 +570,17 @@ class PredictionService:
         self._clock_jumped_back(now_ns, self._last_tick_ns, "timer")
         stale_ns = round(self.config.stale_timeout_s * 1e9)
         buf = self.buffers
+        stamp_ns = now_ns - self._delay_ns
+        stale = buf.in_use & (stamp_ns - buf.last_stamp >= stale_ns)
         if self._last_tick_ns is not None and now_ns - self._last_tick_ns > stale_ns:
             self._silence_warned = True  # this warning explains the silence too
             self.log(logging.WARNING, f"no tick for {(now_ns - self._last_tick_ns) / 1e9:.1f} s (clock jumped forward or the node "
-                     f"stalled): {len(buf)} tracks older than stale_timeout_s = {self.config.stale_timeout_s} s are forgotten")
+                     f"stalled): {int(stale.sum())} tracks unseen for stale_timeout_s = {self.config.stale_timeout_s} s are forgotten")
         elif self._last_receive_ns is not None and now_ns - self._last_receive_ns > stale_ns and not self._silence_warned:
             self._silence_warned = True
             self.log(logging.WARNING, f"no tracks message for {(now_ns - self._last_receive_ns) / 1e9:.1f} s: tracks are forgotten "
                      "after stale_timeout_s; predicting again when tracks arrive")
         self._last_tick_ns = now_ns
-        stamp_ns = now_ns - self._delay_ns
-        stale = buf.in_use & (stamp_ns - buf.last_stamp >= stale_ns)
         if stale.any():
             self.skipped["stale_track"] += int(stale.sum())
         buf.release(np.flatnonzero(stale))

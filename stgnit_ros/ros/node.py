@@ -194,15 +194,23 @@ class PredictorNode(Node):
             return now
         return now + until - self.period_ns
 
+    def _publish(self, publisher: Any, msg: Any) -> None:
+        """Publish, unless the context is shutting down (SIGINT can land inside a timer callback)."""
+        try:
+            publisher.publish(msg)
+        except Exception:
+            if self.context.ok():
+                raise
+
     def _on_tick(self) -> None:
         out = self.callbacks.on_tick(self._scheduled_tick_ns())
         if out is not None:
             _, paths, points = out
-            self.paths_pub.publish(paths)
-            self.points_pub.publish(points)
+            self._publish(self.paths_pub, paths)
+            self._publish(self.points_pub, points)
 
     def _on_diagnostics(self) -> None:
-        self.diagnostics_pub.publish(self.callbacks.on_diagnostics(self._now_ns()))
+        self._publish(self.diagnostics_pub, self.callbacks.on_diagnostics(self._now_ns()))
 
 
 def main(args: list[str] | None = None) -> int:
