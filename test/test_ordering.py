@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from stgnit_ros.config import ModelConfig, OrderingConfig, StgnitConfig
 from stgnit_ros.core.model import STGNIT
@@ -36,3 +37,9 @@ def test_shuffling_tracks_shuffles_outputs_the_same_way():
     shuffled = pred.predict(hist[:, perm])
     assert np.array_equal(shuffled.predicted, base.predicted[perm])
     np.testing.assert_allclose(shuffled.paths, base.paths[:, :, perm], atol=1e-5, equal_nan=True)
+
+
+def test_non_finite_input_is_refused():
+    pos = np.array([[0.0, 0.0], [np.nan, 1.0]])
+    with pytest.raises(ValueError, match="finite"):
+        dbscan_order(pos, np.zeros_like(pos))

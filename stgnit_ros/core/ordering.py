@@ -11,6 +11,7 @@ were given in, so shuffling the input tracks shuffles the output the same way.
 from __future__ import annotations
 
 import numpy as np
+import sklearn
 from sklearn.cluster import DBSCAN
 
 from stgnit_ros.config import OrderingConfig
@@ -51,7 +52,11 @@ def dbscan_order(
 def cluster_labels(positions: np.ndarray, velocities: np.ndarray, config: OrderingConfig) -> np.ndarray:
     """``[N]`` DBSCAN labels on ``[x, y, fd*dx, fd*dy]`` with ``eps = ad``, ``min_samples = 1``."""
     feats = np.concatenate([np.asarray(positions, dtype=np.float64), config.fd * np.asarray(velocities, dtype=np.float64)], axis=1)
-    return DBSCAN(eps=config.ad, min_samples=1).fit_predict(feats)
+    if not np.isfinite(feats).all():
+        raise ValueError("DBSCAN ordering needs finite positions and velocities")
+    # Checked here once: scikit-learn's own validation is half of a call's 1.2 ms (twice per tick).
+    with sklearn.config_context(assume_finite=True, skip_parameter_validation=True):
+        return DBSCAN(eps=config.ad, min_samples=1).fit_predict(feats)
 
 
 def inverse_permutation(order: np.ndarray) -> np.ndarray:
