@@ -396,7 +396,8 @@ def latency_main(args: argparse.Namespace) -> int:
                     near = f", {row.cells_near_paths} occupied cells near the paths" if row.cells_near_paths else ""
                     print(f"  {model:17s} n={n:3d} map={'yes' if with_map else 'no ':3s} threads={threads}: p50 {row.p50_ms:7.1f} ms, "
                           f"p99 {row.p99_ms:7.1f} ms, peak RSS {row.peak_rss_mb:.0f} MB{near}", flush=True)
-    end = machine_header()[1]
+    load = os.getloadavg()
+    end = f"load average (1, 5, 15 min): {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (this benchmark's own 2-thread rows count in it)"
     print(f"at the end: {end}")
     print()
     print(format_table(rows))
