@@ -131,8 +131,9 @@ class TwoPassPredictor:
     ``timings`` holds the seconds spent per stage by the last :meth:`predict_many`
     (``graph``: scene graphs and batches, ``dbscan``: node order, ``pass1`` /
     ``pass2``: the network, ``obstacles``: choosing obstacle nodes).
-    ``config.model.edge_radius`` is the edge radius used (the service may
-    override the checkpoint's value there; the network's own config is untouched).
+    ``config.model``'s ``edge_radius``, ``obstacle_edge_radius`` and
+    ``edge_radius_min_pedestrians`` are the edge limits used (the service may
+    override the checkpoint's values there; the network's own config is untouched).
     """
 
     def __init__(self, model: STGNIT, config: StgnitConfig, device: str = "cpu") -> None:

@@ -215,6 +215,7 @@ class Row:
     cells_near_paths: int
     edge_radius: float
     obstacle_edge_radius: float
+    edge_radius_min_tracks: int
     ticks: int
 
     def result(self) -> dict[str, Any]:
@@ -300,7 +301,8 @@ def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_
         model_p50_ms=float(np.percentile(model_ms, 50)), shares=shares,
         stage_p50_ms={s: float(np.percentile(v, 50)) for s, v in stages.items()},
         ingest_p50_ms=float(np.percentile(ingest_ms, 50)), obstacle_nodes=float(np.mean(obstacles)), cells_near_paths=near,
-        edge_radius=service.config.edge_radius, obstacle_edge_radius=service.config.obstacle_edge_radius, ticks=len(lat),
+        edge_radius=service.config.edge_radius, obstacle_edge_radius=service.config.obstacle_edge_radius,
+        edge_radius_min_tracks=service.config.edge_radius_min_tracks, ticks=len(lat),
     )
 
 
