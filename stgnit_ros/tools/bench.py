@@ -453,8 +453,8 @@ def radius_main(args: argparse.Namespace) -> int:
         n_nodes = np.array([w.history.shape[1] for w in ws])
         for radius in args.radii:
             edge, obstacle = radius
-            limits = {"edge_radius": edge or None, "obstacle_edge_radius": obstacle or None, "edge_radius_min_pedestrians": args.min_tracks}
-            predictor.config = replace(base, model=replace(base.model, **limits))
+            node = ServiceConfig(edge_radius=edge, obstacle_edge_radius=obstacle, edge_radius_min_tracks=args.min_tracks)
+            predictor.config = replace(base, model=replace(base.model, **node.graph_limits()))  # as the node (and run_row) set them
             t = time.perf_counter()
             preds = predictor.predict_many([w.history for w in ws], nodes, [w.predict for w in ws])
             secs = time.perf_counter() - t
