@@ -14,6 +14,9 @@
 # RESUME=1 continues each job from runs/<name>/last.pt, or from the committed
 # checkpoints/<name>.last.pt when runs/ has none (a new session); MINUTES is then the
 # job's total budget including the minutes already trained (see each log's elapsed_s).
+# INIT=1 warm-starts each job from the shipped stgnit_ros/weights/<name>.pt (weights only: a
+# fresh optimiser, schedule, budget and best-so-far; stgnit-train --init), e.g. to fine-tune
+# the shipped models on another data mix; MINUTES is then the job's new minutes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -39,6 +42,11 @@ for job in "$@"; do
     if [[ ! -f "runs/$name/last.pt" && -f "checkpoints/$name.last.pt" ]]; then
       mkdir -p "runs/$name" && cp "checkpoints/$name.last.pt" "runs/$name/last.pt" && cp "stgnit_ros/weights/$name.log.jsonl" "runs/$name/log.jsonl"
     fi
+  fi
+  if [[ "${INIT:-0}" == 1 ]]; then
+    mkdir -p "runs/$name" && cp "stgnit_ros/weights/$name.pt" "runs/$name/init.pt"
+    rm -f "runs/$name/last.pt"
+    extra+=(--init "runs/$name/init.pt")
   fi
   echo "[$(date +%T)] training $name ($dataset, $minutes min)"
   OMP_NUM_THREADS=1 "$PY" -m stgnit_ros.tools.train --config config/train.yaml --dataset "$dataset" --test-scene "$test_scene" \

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
-from stgnit_ros.core.predictor import TwoPassPredictor
+from stgnit_ros.core.predictor import TwoPassPredictor, stopped
 from stgnit_ros.core.stopping import stop_at_obstacles
 from stgnit_ros.core.transforms import Transform2D
 from stgnit_ros.tools.scenarios import wall_scene
@@ -82,3 +82,9 @@ def test_the_predictor_stops_the_second_pass_and_keeps_the_first():
     moved = ~np.isclose(raw.paths, pr.paths).all(axis=(1, 3))  # [K, N] paths the layer changed
     assert moved.any()
     np.testing.assert_allclose(pr.probabilities, raw.probabilities)
+    # stopped() on the unstopped prediction is exactly what the predictor publishes (the tools
+    # score both from one prediction this way).
+    again = stopped(raw, scene.history, nodes)
+    np.testing.assert_array_equal(again.paths, pr.paths)
+    np.testing.assert_array_equal(again.probabilities, pr.probabilities)
+    assert stopped(raw, scene.history, None) is raw

@@ -33,6 +33,20 @@ def test_train_then_eval_on_a_subset(data_root, tmp_path, capsys):
     log = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
     assert [r["epoch"] for r in log] == [0, 1, 2]
 
+    # A warm start takes the weights only: with a zero learning rate they come out unchanged,
+    # the log starts afresh and the checkpoint says where they came from.
+    warm = tmp_path / "warm"
+    train.main(
+        [
+            "--test-scene", "hotel", "--out", str(warm), "--data-root", str(data_root), "--quiet", "--init", str(out / "best.pt"),
+            "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2", "--set", "train.threads=1", "--set", "train.lr=0",
+        ]
+    )  # fmt: skip
+    src, got = torch.load(out / "best.pt", weights_only=False), torch.load(warm / "best.pt", weights_only=False)
+    assert all(torch.equal(src["state_dict"][k], got["state_dict"][k]) for k in src["state_dict"])
+    assert got["meta"]["init"]["path"] == str(out / "best.pt") and got["meta"]["init"]["meta"]["epoch"] == src["meta"]["epoch"]
+    assert [json.loads(line)["epoch"] for line in (warm / "log.jsonl").read_text().splitlines()] == [0]
+
     weights = tmp_path / "weights"
     weights.mkdir()
     (weights / "stgnit_hotel.pt").write_bytes((out / "best.pt").read_bytes())

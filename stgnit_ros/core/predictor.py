@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -152,6 +152,16 @@ class Prediction:
         if self.probabilities is None:
             k, _, n, _ = self.paths.shape
             self.probabilities = np.where(self.predicted[None, :], 1.0 / k, np.nan) * np.ones((k, n))
+
+
+def stopped(prediction: Prediction, history: np.ndarray, nodes: ObstacleNodes | None) -> Prediction:
+    """``prediction`` with its paths stopped before the first occupied cell of ``nodes``' map
+    (``core/stopping.py``); unchanged without a map or predicted track. The stop acts on each
+    mode alone, so it commutes with the ranking of the modes. ``history``: ``[T_obs, N, 2]``."""
+    if nodes is None or not prediction.predicted.any():
+        return prediction
+    paths, _ = stop_at_obstacles(prediction.paths, history[-1], nodes.grid, nodes.transform)
+    return replace(prediction, paths=paths)
 
 
 class TwoPassPredictor:
@@ -317,12 +327,13 @@ class TwoPassPredictor:
                     final[i] = paths
             stop = use_obstacles and self.config.obstacles.enabled and self.config.obstacles.stop_at_obstacles
             for (paths, prob), h, g, p, c, (first_paths, first_prob) in zip(final, hs, gs, ps, chosen, first):
-                if stop and g is not None and p.any():
-                    t = time.perf_counter()
-                    paths, _ = stop_at_obstacles(paths, h[-1], g.grid, g.transform)
-                    self.timings["obstacles"] += time.perf_counter() - t
                 paths, prob = rank_modes(paths, prob)
-                results.append(Prediction(paths, p, c, rank_modes(first_paths, first_prob)[0], prob))
+                pred = Prediction(paths, p, c, rank_modes(first_paths, first_prob)[0], prob)
+                if stop:
+                    t = time.perf_counter()
+                    pred = stopped(pred, h, g)
+                    self.timings["obstacles"] += time.perf_counter() - t
+                results.append(pred)
         self.timings = dict(self.timings)
         return results
 

@@ -26,7 +26,7 @@ from stgnit_ros.core.baselines import cvm, cvm_fan, fit_fan_angle
 from stgnit_ros.core.history import complete_condition
 from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
 from stgnit_ros.core.obstacles import ObstacleNodes
-from stgnit_ros.core.predictor import Prediction, TwoPassPredictor
+from stgnit_ros.core.predictor import Prediction, TwoPassPredictor, stopped
 from stgnit_ros.data.eth_ucy import CONDITIONS, SCENES, Window, default_data_root, load_split, load_test_recordings, windows
 from stgnit_ros.weights import weights_dir
 
@@ -101,9 +101,10 @@ def _gt_inside(tally: SceneTally, cond: str, w: Window) -> None:
         tally.add_inside("ground_truth", cond, int(w.grid.contains_occupied(pts).sum()), len(pts))
 
 
-def _stgnit_predictions(predictor: TwoPassPredictor, ws: list[Window], use_obstacles: bool) -> list[Prediction]:
+def _obstacle_nodes(predictor: TwoPassPredictor, ws: list[Window], use_obstacles: bool) -> list[ObstacleNodes | None]:
+    """One ObstacleNodes per map (shared by its windows); None for windows without one."""
     cache: dict[int, ObstacleNodes] = {}
-    nodes = []
+    nodes: list[ObstacleNodes | None] = []
     for w in ws:
         if w.grid is None or not use_obstacles:
             nodes.append(None)
@@ -111,6 +112,11 @@ def _stgnit_predictions(predictor: TwoPassPredictor, ws: list[Window], use_obsta
         if id(w.grid) not in cache:
             cache[id(w.grid)] = ObstacleNodes(w.grid, predictor.config.obstacles)
         nodes.append(cache[id(w.grid)])
+    return nodes
+
+
+def _stgnit_predictions(predictor: TwoPassPredictor, ws: list[Window], use_obstacles: bool) -> list[Prediction]:
+    nodes = _obstacle_nodes(predictor, ws, use_obstacles)
     return predictor.predict_many([w.history for w in ws], nodes, [w.predict for w in ws], use_obstacles=use_obstacles)
 
 
@@ -156,14 +162,19 @@ def evaluate_scene(
                 continue
             if progress:
                 print(f"  {desc}: {model} on {len(ws)} windows", flush=True)
-            preds = _stgnit_predictions(predictor, ws, use_obstacles=True)
             if model == "stgnit" and predictor.config.obstacles.stop_at_obstacles and any(w.grid is not None for w in ws):
-                # The network's own second pass, without core/stopping.py (scenes with a map only).
+                # One prediction without core/stopping.py: the network's own second pass (scored as
+                # stgnit_no_stop on scenes with a map), then stopped as the predictor would.
                 learned = TwoPassPredictor(predictor.model, replace(predictor.config, obstacles=replace(
                     predictor.config.obstacles, stop_at_obstacles=False)))
-                mapped = [w for w in ws if w.grid is not None]
-                for w, pr in zip(mapped, _stgnit_predictions(learned, mapped, use_obstacles=True)):
-                    _score(tally, "stgnit_no_stop", cond, w, pr.paths)
+                nodes = _obstacle_nodes(predictor, ws, use_obstacles=True)
+                raw = learned.predict_many([w.history for w in ws], nodes, [w.predict for w in ws], use_obstacles=True)
+                preds = [stopped(pr, w.history, g) for w, pr, g in zip(ws, raw, nodes)]
+                for w, pr in zip(ws, raw):
+                    if w.grid is not None:
+                        _score(tally, "stgnit_no_stop", cond, w, pr.paths)
+            else:
+                preds = _stgnit_predictions(predictor, ws, use_obstacles=True)
             for w, pr in zip(ws, preds):
                 _score(tally, model, cond, w, pr.paths, pr.probabilities if predictor.ranked else None)
                 if model == "stgnit":  # the first pass is the model without obstacle nodes

@@ -29,7 +29,7 @@ import numpy as np
 from stgnit_ros.config import STEP_S, T_OBS, T_PRED
 from stgnit_ros.core.baselines import cvm
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
-from stgnit_ros.core.predictor import TwoPassPredictor
+from stgnit_ros.core.predictor import TwoPassPredictor, stopped
 
 #: Grid resolution of the scenario maps (m), as a typical Nav2 map.
 RESOLUTION = 0.05
@@ -101,10 +101,12 @@ def blocked_shares(predictor: TwoPassPredictor, scenes: list[Scenario]) -> dict[
     ``stgnit_first_pass`` and ``cvm``, and the mean number of obstacle nodes used."""
     out: dict[str, dict[str, list[float]]] = {}
     histories = [s.history for s in scenes]
-    preds = predictor.predict_many(histories, [ObstacleNodes(s.grid, predictor.config.obstacles) for s in scenes])
+    # One prediction without the stop layer, then stopped as the predictor would (if configured).
     no_stop = replace(predictor.config, obstacles=replace(predictor.config.obstacles, stop_at_obstacles=False))
-    learned_predictor = TwoPassPredictor(predictor.model, no_stop)
-    learned = learned_predictor.predict_many(histories, [ObstacleNodes(s.grid, no_stop.obstacles) for s in scenes])
+    nodes = [ObstacleNodes(s.grid, predictor.config.obstacles) for s in scenes]
+    learned = TwoPassPredictor(predictor.model, no_stop).predict_many(histories, nodes)
+    stop = predictor.config.obstacles.enabled and predictor.config.obstacles.stop_at_obstacles
+    preds = [stopped(lr, h, g) if stop else lr for lr, h, g in zip(learned, histories, nodes)]
     for s, pr, lr in zip(scenes, preds, learned):
         acc = out.setdefault(s.name, {"stgnit": [0, 0], "stgnit_learned": [0, 0], "stgnit_first_pass": [0, 0], "cvm": [0, 0],
                                       "obstacle_nodes": [0, 0]})

@@ -13,6 +13,12 @@ global batch (``--nnodes`` for several machines works the same way).
 
 Writes ``OUT/best.pt`` (lowest validation minADE_3), ``OUT/last.pt`` (for
 ``--resume``) and ``OUT/log.jsonl`` (one line per epoch: losses, time).
+
+``--resume`` continues a run (weights, optimiser, schedule, best validation loss, minutes).
+``--init CKPT`` warm-starts a new run from another run's weights only (a fresh optimiser,
+learning-rate schedule, budget and best-so-far), e.g. to fine-tune on a different data mix,
+where the old run's best validation loss would not be comparable; it is recorded in the
+checkpoint's ``meta["init"]``.
 """
 
 from __future__ import annotations
@@ -166,6 +172,12 @@ def evaluate_loss(model: STGNIT, samples: TrainingSamples, batch_size: int, devi
     return total / max(count, 1.0)
 
 
+def _init_record(init: Path) -> dict[str, Any]:
+    """Where a warm-started run's weights came from: the file and that run's own meta."""
+    src = torch.load(init, weights_only=False)
+    return {"path": str(init), "meta": src.get("meta", {})}
+
+
 def train(
     cfg: StgnitConfig,
     tcfg: TrainConfig,
@@ -176,6 +188,7 @@ def train(
     progress: bool = True,
     dataset: str = "eth_ucy",
     cache_dir: Path | None = None,
+    init: Path | None = None,
 ) -> dict[str, Any]:
     """Train one model; returns a summary (best validation loss, epochs, minutes, samples/s).
 
@@ -206,8 +219,14 @@ def train(
         opt.load_state_dict(ckpt["optimizer"])
         sched.load_state_dict(ckpt["scheduler"])
         start_epoch, best, elapsed_before = ckpt["epoch"] + 1, ckpt["best"], ckpt["elapsed_s"]
-    elif log_path.exists() and lead:
-        log_path.unlink()
+        init_record = ckpt.get("meta", {}).get("init")
+    else:
+        init_record = _init_record(init) if init is not None else None
+        if init is not None:
+            # Weights only; the architecture must match (strict load).
+            model.load_state_dict(torch.load(init, weights_only=False)["state_dict"])
+        if log_path.exists() and lead:
+            log_path.unlink()
     meta = {
         "dataset": dataset,
         "test_scene": test_scene or "all",
@@ -215,6 +234,7 @@ def train(
         "val_windows": len(val_w),
         "processes": par.world,
         "train": tcfg.__dict__,
+        "init": init_record,
     }
     rng = np.random.default_rng(tcfg.seed + start_epoch)
     augment = tcfg.augment_rotate or tcfg.augment_flip
@@ -295,7 +315,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--data-root", type=Path, default=default_data_root())
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
     parser.add_argument("--seed", type=int)
-    parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--resume", action="store_true", help="continue OUT/last.pt (weights, optimiser, schedule, budget)")
+    parser.add_argument("--init", type=Path, help="warm start: weights of this checkpoint, everything else fresh")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     cfg, tcfg = load_config(args.config, args.overrides)
@@ -314,6 +335,7 @@ def main(argv: list[str] | None = None) -> None:
         progress=not args.quiet,
         dataset=args.dataset,
         cache_dir=args.sim_cache,
+        init=args.init,
     )
     print(json.dumps(summary, indent=2))
 
