@@ -54,6 +54,9 @@ class ModelConfig:
     mode_head: bool = True
     #: Weight of the mode-scoring cross-entropy next to the best-of-K ADE.
     mode_loss_weight: float = 0.5
+    #: Our option: weight of the expected ADE under the mode probabilities (0 = off, the
+    #: paper's best-of-K loss and the mode cross-entropy only). See ``core.model.stgnit_loss``.
+    expected_ade_weight: float = 0.0
     #: Our addition: the decoder also sees GRU_vf's last hidden state (see core/model.py).
     decoder_skip: bool = True
     #: Our option: displacements are decoded as offsets from the last velocity (see core/model.py).

@@ -504,3 +504,24 @@ def test_augmentation_rotates_and_mirrors_the_whole_scene(flip: bool) -> None:
     for name in ("features", "last_position", "last_velocity", "future"):
         torch.testing.assert_close(getattr(got, name), getattr(want, name), atol=1e-5, rtol=0, msg=name)
     torch.testing.assert_close(got.codes, want.codes)
+
+
+def test_expected_ade_term_is_the_probability_weighted_ade() -> None:
+    """``expected_weight`` adds sum_k softmax(logits)_k * ADE_k over scored nodes; 0 leaves the loss as it was."""
+    torch.manual_seed(1)
+    model = STGNIT(ModelConfig())
+    batch = _batch(12, gap_prob=0.2)
+    pred, logits = model(batch)
+    base, parts = stgnit_loss(pred, logits, batch, 0.5)
+    assert "expected_ade" not in parts
+    with_term, parts2 = stgnit_loss(pred, logits, batch, 0.5, expected_weight=2.0)
+    err = torch.linalg.norm(pred - batch.future.unsqueeze(1), dim=-1).mean(dim=2)  # [B, K, N]
+    mask = batch.future_mask.to(err.dtype)
+    by_hand = float(((torch.softmax(logits, 1) * err).sum(1) * mask).sum() / mask.sum())
+    assert abs(parts2["expected_ade"] - by_hand) < 1e-6
+    assert abs(float(with_term) - float(base) - 2.0 * by_hand) < 1e-5
+    # It lies between the best mode's ADE and the worst's, and it reaches the mode scorer.
+    assert parts2["ade"] - 1e-6 <= parts2["expected_ade"] <= float((err.max(1).values * mask).sum() / mask.sum()) + 1e-6
+    model.zero_grad()
+    (with_term - base).backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.ModeScorer.parameters())
