@@ -2,6 +2,8 @@
 # Paper: lr 0.001, batch 16, 200 epochs on a GPU. Here: the same lr and batch, up to 200 epochs
 # within a wall-clock budget per model (train.max_minutes, set per job by scripts/train_weights.sh),
 # with the cosine decay of the learning rate spanning that budget (lr_schedule: time).
+# Shipped weights: round 1 on ETH/UCY + simulated scenes (--dataset eth_ucy+sim), round 2 the
+# leave-one-scene-out models and ablations warm-started (--init) on ETH/UCY alone (README "Training").
 # Network: the paper's equations (compensation GRU_HDV/FC_HDV, channelled adjacency) plus our
 # measured additions (README "Training", docs/design-choices.md).
 model:
@@ -17,6 +19,7 @@ model:
   edge_message: true
   mode_head: true
   mode_loss_weight: 0.5
+  expected_ade_weight: 0.0   # measured: 1.0 worse on hotel (docs/results/diag)
   decoder_skip: true     # measured: runs/sweep (docs/design-choices.md)
   velocity_prior: true   # measured: without it 0.90 vs 0.38 m validation minADE_3 after one epoch
   # Crowded training scenes (24+ pedestrians) get the node's edge limits: 4 m between pedestrians,
@@ -45,5 +48,5 @@ train:
   augment_flip: true
   augment_gap_prob: 0.0
   two_pass: true
-  sim_window_stride: 3   # every 3rd simulated window: ETH/UCY stays the larger part of the mix
+  sim_window_stride: 3   # every 3rd simulated window (with --dataset eth_ucy+sim)
   mode: p

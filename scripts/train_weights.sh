@@ -5,7 +5,8 @@
 #   all                the default model: every ETH/UCY recording
 #   sim                the simulated scenes only
 # Every ETH/UCY job also trains on the simulated training scenes (walls, columns, doorways,
-# kiosks in the way: obstacle nodes to learn from); DATASET=eth_ucy leaves them out.
+# kiosks in the way: obstacle nodes to learn from); DATASET=eth_ucy leaves them out (round 2
+# of the shipped weights: INIT=1 DATASET=eth_ucy, README "Training").
 # VARIANT: wo_code (no observation state anywhere), wo_clu (nodes in shuffled order).
 # MINUTES: the job's wall-clock budget (the learning rate's cosine decay spans it); default 30.
 # Each job writes runs/<name>/ and copies best.pt and log.jsonl to stgnit_ros/weights/.
