@@ -57,6 +57,9 @@ class ModelConfig:
     #: Our option: weight of the expected ADE under the mode probabilities (0 = off, the
     #: paper's best-of-K loss and the mode cross-entropy only). See ``core.model.stgnit_loss``.
     expected_ade_weight: float = 0.0
+    #: With ``expected_ade_weight``: the probabilities weighting the term are detached, so it
+    #: trains the paths only (the mode head learns from its cross-entropy alone).
+    expected_ade_detach: bool = False
     #: Our addition: the decoder also sees GRU_vf's last hidden state (see core/model.py).
     decoder_skip: bool = True
     #: Our option: displacements are decoded as offsets from the last velocity (see core/model.py).

@@ -525,3 +525,11 @@ def test_expected_ade_term_is_the_probability_weighted_ade() -> None:
     model.zero_grad()
     (with_term - base).backward()
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.ModeScorer.parameters())
+    # Detached probabilities: the same value, but the term no longer reaches the mode scorer.
+    pred, logits = model(batch)
+    detached, parts3 = stgnit_loss(pred, logits, batch, 0.0, expected_weight=2.0, expected_detach=True)
+    assert abs(parts3["expected_ade"] - by_hand) < 1e-6
+    model.zero_grad()
+    detached.backward()
+    assert all(p.grad is None or p.grad.abs().max() == 0 for p in model.ModeScorer.parameters())
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.MLP.parameters())

@@ -502,7 +502,7 @@ def best_mode(pred: torch.Tensor, batch: GraphBatch) -> torch.Tensor:
 
 def stgnit_loss(
     pred: torch.Tensor, logits: torch.Tensor, batch: GraphBatch, mode_weight: float, normaliser: float | None = None,
-    expected_weight: float = 0.0,
+    expected_weight: float = 0.0, expected_detach: bool = False,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Training loss: best-of-K ADE + ``mode_weight`` x cross-entropy of the mode logits to the best
     mode (+ ``expected_weight`` x the expected ADE under the mode probabilities, our option).
@@ -512,7 +512,8 @@ def stgnit_loss(
     by the global count and stay in step with one process on the whole batch.
     The expected ADE ``sum_k softmax(logits)_k * ADE_k`` trains the likely modes to be accurate
     on their own (the top mode is what a planner with ``num_modes: 1`` gets); best-of-K alone
-    trains only the best mode of each sample.
+    trains only the best mode of each sample. ``expected_detach``: the probabilities in that
+    term carry no gradient (it shapes the paths, not the mode head).
     Returns the loss and its parts (per scored node, for logging).
     """
     err = torch.linalg.norm(pred - batch.future.unsqueeze(1), dim=-1).mean(dim=2)  # [B, K, N]
@@ -526,7 +527,8 @@ def stgnit_loss(
     loss = ade + mode_weight * ce if mode_weight > 0 else ade
     parts = {"ade": float(ade.detach()) * norm / max(count, 1.0), "ce": float(ce.detach()) * norm / max(count, 1.0)}
     if expected_weight > 0:
-        expected = ((torch.softmax(logits, dim=1) * err).sum(dim=1) * mask).sum() / norm  # [B, K, N] -> scalar
+        prob = torch.softmax(logits.detach() if expected_detach else logits, dim=1)  # [B, K, N]
+        expected = ((prob * err).sum(dim=1) * mask).sum() / norm
         loss = loss + expected_weight * expected
         parts["expected_ade"] = float(expected.detach()) * norm / max(count, 1.0)
     return loss, parts

@@ -130,6 +130,7 @@ class Parallel:
 def batch_loss(
     model: torch.nn.Module, samples: TrainingSamples, indices: list[int], device: str, mode_weight: float,
     par: Parallel, rng: np.random.Generator | None, two_pass: bool, expected_weight: float = 0.0,
+    expected_detach: bool = False,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of this rank's ``indices`` of one global batch, normalised by the global count of scored
     pedestrians (so the gradients averaged by DDP equal one process's on the whole batch).
@@ -146,7 +147,8 @@ def batch_loss(
     batch = batch.to(device)
     count = par.sum([float(batch.future_mask.sum())])[0]
     pred, logits = model(batch)
-    loss, parts = stgnit_loss(pred, logits, batch, mode_weight, normaliser=max(count, 1.0), expected_weight=expected_weight)
+    loss, parts = stgnit_loss(pred, logits, batch, mode_weight, normaliser=max(count, 1.0), expected_weight=expected_weight,
+                               expected_detach=expected_detach)
     return loss * par.world, parts
 
 
@@ -261,7 +263,7 @@ def train(
             idx = [int(i) for i in par.shard(order[k * tcfg.batch_size : (k + 1) * tcfg.batch_size])]
             loss, parts = batch_loss(net, train_set, idx, tcfg.device, cfg.model.mode_loss_weight if cfg.model.mode_head else 0.0,
                                      par, rng if augment else None, tcfg.two_pass,
-                                     cfg.model.expected_ade_weight if cfg.model.mode_head else 0.0)
+                                     cfg.model.expected_ade_weight if cfg.model.mode_head else 0.0, cfg.model.expected_ade_detach)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg.grad_clip)
