@@ -540,6 +540,18 @@ class PredictorNode(LifecycleNode):
         self._publish(self.diagnostics_pub, self.diagnostics())
 
 
+#: Seconds the process keeps spinning after the lifecycle shutdown transition, so that DDS
+#: delivers the transition's answer to the manager before the node leaves the graph (under
+#: load, tearing down at once lost it: the manager waited in vain).
+SHUTDOWN_LINGER_S = 1.0
+
+
+def _linger(node: PredictorNode, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
 def _close(node: PredictorNode | None) -> None:
     if node is not None:
         node.destroy_node()
@@ -556,6 +568,7 @@ def main(args: list[str] | None = None) -> int:
         try:
             node = PredictorNode()
             rclpy.spin_until_future_complete(node, node.finalized)  # until SIGINT or the lifecycle shutdown
+            _linger(node, SHUTDOWN_LINGER_S)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except StartupError as exc:
