@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
@@ -76,8 +74,8 @@ def test_the_predictor_stops_the_second_pass_and_keeps_the_first():
     assert not scene.grid.contains_occupied(pr.paths).any()
     assert not scene.blocked(pr.paths).any()
     assert scene.blocked(pr.first_pass).any()  # the first pass walks into the wall: the scene is a real test
-    no_stop = replace(predictor.config.obstacles, stop_at_obstacles=False)
-    off = TwoPassPredictor(predictor.model, replace(predictor.config, obstacles=no_stop))
+    off = predictor.without_stop_layer()
+    assert predictor.stops_at_obstacles() and not off.stops_at_obstacles() and not off.config.obstacles.stop_at_obstacles
     raw = off.predict(scene.history, ObstacleNodes(scene.grid, off.config.obstacles))
     moved = ~np.isclose(raw.paths, pr.paths).all(axis=(1, 3))  # [K, N] paths the layer changed
     assert moved.any()

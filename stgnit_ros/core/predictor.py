@@ -199,6 +199,16 @@ class TwoPassPredictor:
         """True when the model scores its modes (probabilities are learned, not uniform)."""
         return bool(self.config.model.mode_head)
 
+    def stops_at_obstacles(self, use_obstacles: bool = True) -> bool:
+        """Whether :meth:`predict_many` ends the second pass with the stop layer (:func:`stopped`)."""
+        obstacles = self.config.obstacles
+        return use_obstacles and obstacles.enabled and obstacles.stop_at_obstacles
+
+    def without_stop_layer(self) -> TwoPassPredictor:
+        """The same network and settings without the stop layer: its paths are the network's own second pass."""
+        return TwoPassPredictor(self.model, replace(self.config, obstacles=replace(self.config.obstacles, stop_at_obstacles=False)),
+                                str(self.device))
+
     def _encode(self, batch: GraphBatch, reuse: tuple[Encodings, np.ndarray] | None) -> Encodings:
         """Encoders of one pass (input order). ``reuse = (pass-1 encodings, [B] pass-1 scene of each scene)``:
         the pedestrian nodes and pedestrian-pedestrian edges are taken from there, only the rest is computed."""
@@ -325,7 +335,7 @@ class TwoPassPredictor:
                 )
                 for i, paths in zip(second_idx, again):
                     final[i] = paths
-            stop = use_obstacles and self.config.obstacles.enabled and self.config.obstacles.stop_at_obstacles
+            stop = self.stops_at_obstacles(use_obstacles)
             for (paths, prob), h, g, p, c, (first_paths, first_prob) in zip(final, hs, gs, ps, chosen, first):
                 paths, prob = rank_modes(paths, prob)
                 pred = Prediction(paths, p, c, rank_modes(first_paths, first_prob)[0], prob)

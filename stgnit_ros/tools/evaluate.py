@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -115,8 +115,11 @@ def _obstacle_nodes(predictor: TwoPassPredictor, ws: list[Window], use_obstacles
     return nodes
 
 
-def _stgnit_predictions(predictor: TwoPassPredictor, ws: list[Window], use_obstacles: bool) -> list[Prediction]:
-    nodes = _obstacle_nodes(predictor, ws, use_obstacles)
+def _stgnit_predictions(
+    predictor: TwoPassPredictor, ws: list[Window], use_obstacles: bool, nodes: list[ObstacleNodes | None] | None = None
+) -> list[Prediction]:
+    """``nodes``: the windows' obstacle nodes (default: :func:`_obstacle_nodes`)."""
+    nodes = nodes if nodes is not None else _obstacle_nodes(predictor, ws, use_obstacles)
     return predictor.predict_many([w.history for w in ws], nodes, [w.predict for w in ws], use_obstacles=use_obstacles)
 
 
@@ -162,13 +165,11 @@ def evaluate_scene(
                 continue
             if progress:
                 print(f"  {desc}: {model} on {len(ws)} windows", flush=True)
-            if model == "stgnit" and predictor.config.obstacles.stop_at_obstacles and any(w.grid is not None for w in ws):
+            if model == "stgnit" and predictor.stops_at_obstacles() and any(w.grid is not None for w in ws):
                 # One prediction without core/stopping.py: the network's own second pass (scored as
                 # stgnit_no_stop on scenes with a map), then stopped as the predictor would.
-                learned = TwoPassPredictor(predictor.model, replace(predictor.config, obstacles=replace(
-                    predictor.config.obstacles, stop_at_obstacles=False)))
                 nodes = _obstacle_nodes(predictor, ws, use_obstacles=True)
-                raw = learned.predict_many([w.history for w in ws], nodes, [w.predict for w in ws], use_obstacles=True)
+                raw = _stgnit_predictions(predictor.without_stop_layer(), ws, use_obstacles=True, nodes=nodes)
                 preds = [stopped(pr, w.history, g) for w, pr, g in zip(ws, raw, nodes)]
                 for w, pr in zip(ws, raw):
                     if w.grid is not None:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -102,10 +102,9 @@ def blocked_shares(predictor: TwoPassPredictor, scenes: list[Scenario]) -> dict[
     out: dict[str, dict[str, list[float]]] = {}
     histories = [s.history for s in scenes]
     # One prediction without the stop layer, then stopped as the predictor would (if configured).
-    no_stop = replace(predictor.config, obstacles=replace(predictor.config.obstacles, stop_at_obstacles=False))
     nodes = [ObstacleNodes(s.grid, predictor.config.obstacles) for s in scenes]
-    learned = TwoPassPredictor(predictor.model, no_stop).predict_many(histories, nodes)
-    stop = predictor.config.obstacles.enabled and predictor.config.obstacles.stop_at_obstacles
+    learned = predictor.without_stop_layer().predict_many(histories, nodes)
+    stop = predictor.stops_at_obstacles()
     preds = [stopped(lr, h, g) if stop else lr for lr, h, g in zip(learned, histories, nodes)]
     for s, pr, lr in zip(scenes, preds, learned):
         acc = out.setdefault(s.name, {"stgnit": [0, 0], "stgnit_learned": [0, 0], "stgnit_first_pass": [0, 0], "cvm": [0, 0],

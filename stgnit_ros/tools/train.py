@@ -174,12 +174,6 @@ def evaluate_loss(model: STGNIT, samples: TrainingSamples, batch_size: int, devi
     return total / max(count, 1.0)
 
 
-def _init_record(init: Path) -> dict[str, Any]:
-    """Where a warm-started run's weights came from: the file and that run's own meta."""
-    src = torch.load(init, weights_only=False)
-    return {"path": str(init), "meta": src.get("meta", {})}
-
-
 def train(
     cfg: StgnitConfig,
     tcfg: TrainConfig,
@@ -223,10 +217,12 @@ def train(
         start_epoch, best, elapsed_before = ckpt["epoch"] + 1, ckpt["best"], ckpt["elapsed_s"]
         init_record = ckpt.get("meta", {}).get("init")
     else:
-        init_record = _init_record(init) if init is not None else None
+        init_record = None
         if init is not None:
-            # Weights only; the architecture must match (strict load).
-            model.load_state_dict(torch.load(init, weights_only=False)["state_dict"])
+            # Weights only; the architecture must match (strict load). The record says where they came from.
+            src = torch.load(init, weights_only=False)
+            model.load_state_dict(src["state_dict"])
+            init_record = {"path": str(init), "meta": src.get("meta", {})}
         if log_path.exists() and lead:
             log_path.unlink()
     meta = {
