@@ -13,7 +13,7 @@
     rate_hz: 2.5                # prediction rate; the period should be a whole number of 0.4 s steps (2.5, 1.25, 0.8333...)
     model_path: ""              # checkpoint; empty = the shipped weights stgnit_ros/weights/stgnit_all.pt
     device: "cpu"               # torch device (cpu, cuda)
-    num_modes: 3                # [dynamic] modes published per track (at most the model's 3), the most likely first
+    num_modes: 3                # [dynamic] modes published per track (at most the model's 3), mode 0 first (the single guess with the shipped weights)
     obstacle_distance: 0.8      # [dynamic] m: occupied cells this close to a first-pass path become obstacle nodes
     max_obstacle_nodes: 48      # [dynamic] cap on obstacle nodes per prediction, nearest first
     use_obstacles: true         # [dynamic] second pass with obstacle nodes from the map
@@ -32,8 +32,8 @@
     publish_fallback: true      # [dynamic] tracks the model does not predict get a flagged fallback (ns "fallback", cloud source 1/2)
     fallback_radius_m: 0.5      # [dynamic] m: radius of a stationary fallback (speed unknown)
     cloud_horizon_s: 4.8        # [dynamic] s: predicted_points holds the positions up to this far ahead (0.4 .. 4.8)
-    cloud_modes: "all"          # [dynamic] predicted_points modes: all, top1 (most likely) or above (probability >= cloud_min_probability)
-    cloud_min_probability: 0.0  # [dynamic] with cloud_modes above; each track's most likely mode is always kept
+    cloud_modes: "all"          # [dynamic] predicted_points modes: all, top1 (mode 0: the single guess, or the most likely) or above (probability >= cloud_min_probability)
+    cloud_min_probability: 0.0  # [dynamic] with cloud_modes above; each track's mode 0 is always kept
     cloud_inflation_m: 0.0      # [dynamic] m: > 0 adds a ring of 8 points at this radius around each point
     max_predicted_tracks: 200   # [dynamic] cap on tracks the model predicts per tick (established first); the rest get a fallback
     max_speed_mps: 10.0         # [dynamic] m/s: a detection implying a faster move is rejected (impossible_jump)

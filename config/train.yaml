@@ -20,6 +20,10 @@ model:
   mode_head: true
   mode_loss_weight: 0.5
   expected_ade_weight: 0.0   # measured: 1.0 worse on hotel (docs/results/diag)
+  # The single guess: mode 1 (the central mode of the shipped models) also trained with its own ADE
+  # on every pedestrian, published first (docs/results/diag: a separate guess head was worse).
+  guess_mode: 1
+  guess_loss_weight: 1.0
   decoder_skip: true     # measured: runs/sweep (docs/design-choices.md)
   velocity_prior: true   # measured: without it 0.90 vs 0.38 m validation minADE_3 after one epoch
   # Crowded training scenes (24+ pedestrians) get the node's edge limits: 4 m between pedestrians,

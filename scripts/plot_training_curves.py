@@ -3,9 +3,10 @@
 Usage: .venv/bin/python scripts/plot_training_curves.py [OUT.png]   (default docs/results/training_curves.png)
 
 Round 1 (ETH/UCY + simulated scenes) from ``docs/results/v2_stage1_logs/``, round 2 (warm start,
-ETH/UCY alone) from ``stgnit_ros/weights/*.log.jsonl``, drawn end to end on one time axis. The two
-rounds validate on different windows (round 1's include simulated ones), so the curve jumps at
-the boundary (dotted line); within a round the figures compare.
+ETH/UCY alone) from ``docs/results/v2_stage2_logs/``, round 3 (the single guess) from
+``stgnit_ros/weights/*.log.jsonl``, drawn end to end on one time axis. Round 1 validates on other
+windows (its include simulated ones), so the curve jumps at its end (dotted line); rounds 2 and 3
+validate on the same windows.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ import matplotlib.pyplot as plt
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ("eth", "hotel", "univ", "zara1", "zara2", "wo_code_hotel", "wo_clu_hotel", "wo_code_univ", "wo_clu_univ")
+ROUNDS = ("docs/results/v2_stage1_logs", "docs/results/v2_stage2_logs", "stgnit_ros/weights")
+STYLES = ("--", "-", "-")
 
 
 def _log(path: Path) -> list[dict]:
@@ -31,20 +34,24 @@ def main() -> None:
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "docs/results/training_curves.png"
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=False)
     for name in NAMES:
-        first = ROOT / f"docs/results/v2_stage1_logs/stgnit_{name}.log.jsonl"
-        second = ROOT / f"stgnit_ros/weights/stgnit_{name}.log.jsonl"
-        if not (first.exists() and second.exists()):
+        paths = [ROOT / folder / f"stgnit_{name}.log.jsonl" for folder in ROUNDS]
+        if not all(p.exists() for p in paths):
             continue
-        r1, r2 = _log(first), _log(second)
-        offset = r1[-1]["elapsed_s"] / 60.0
         ax = axes[0] if not name.startswith("wo_") else axes[1]
-        (line,) = ax.plot([r["elapsed_s"] / 60.0 for r in r1], [r["val_ade"] for r in r1], "--", alpha=0.6)
-        ax.plot([offset + r["elapsed_s"] / 60.0 for r in r2], [r["val_ade"] for r in r2], "-", color=line.get_color(), label=name)
-        ax.axvline(offset, color=line.get_color(), ls=":", lw=0.8)
+        offset, colour = 0.0, None
+        for k, (path, style) in enumerate(zip(paths, STYLES)):
+            log = _log(path)
+            (line,) = ax.plot([offset + r["elapsed_s"] / 60.0 for r in log], [r["val_ade"] for r in log], style,
+                              color=colour, alpha=0.6 if k == 0 else 1.0, lw=2.2 if k == 2 else 1.2,
+                              label=name if k == 1 else None)
+            colour = line.get_color()
+            offset += log[-1]["elapsed_s"] / 60.0
+            if k < len(paths) - 1:
+                ax.axvline(offset, color=colour, ls=":", lw=0.8)
     for ax, title in zip(axes, ("leave-one-scene-out models", "ablations (hotel, univ)")):
         ax.set_xlabel("minutes trained (one CPU thread)")
         ax.set_ylabel("validation minADE_3 (m)")
-        ax.set_title(title + ": dashed round 1, solid round 2")
+        ax.set_title(title + ": dashed round 1, thin round 2, thick round 3", fontsize=9)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     fig.tight_layout()

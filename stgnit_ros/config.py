@@ -60,20 +60,13 @@ class ModelConfig:
     #: With ``expected_ade_weight``: the probabilities weighting the term are detached, so it
     #: trains the paths only (the mode head learns from its cross-entropy alone).
     expected_ade_detach: bool = False
-    #: Our addition: a single-guess path (:class:`core.model.GuessHead`) next to the K best-of-K
-    #: modes, trained with the plain ADE on every scored pedestrian (so it is the path of least
-    #: expected error, where best-of-K trains each mode only where it is the best). The mode
-    #: scorer scores it with the modes (K + 1 candidates).
-    single_guess: bool = False
-    #: Weight of the single guess's ADE in the training loss.
-    guess_loss_weight: float = 1.0
-    #: With ``single_guess``: the published paths lead with the single guess, then the K - 1 most
-    #: probable modes (True); False = the K most probable of the K + 1 candidates.
-    lead_with_guess: bool = True
-    #: Our option, the other form of a single guess: mode ``guess_mode`` of the K is trained with
-    #: its plain ADE on every scored pedestrian as well as in best-of-K, and is published first
-    #: (the other modes after it, by probability). None = off.
+    #: Our addition, the single guess: mode ``guess_mode`` of the K is trained with its own ADE on
+    #: every scored pedestrian as well as in best-of-K (best-of-K alone trains each mode only where
+    #: it is the best), so it is the path of least expected error; it is published first, the other
+    #: modes after it by probability. None = off (the paper's loss; modes in probability order).
     guess_mode: int | None = None
+    #: Weight of the single guess's own ADE in the training loss.
+    guess_loss_weight: float = 1.0
     #: Our addition: the decoder also sees GRU_vf's last hidden state (see core/model.py).
     decoder_skip: bool = True
     #: Our option: displacements are decoded as offsets from the last velocity (see core/model.py).
@@ -148,10 +141,6 @@ class TrainConfig:
     sim_window_stride: int = 3
     mode: str = "p"  # training condition: "p" (pad) or "f" (filtration)
     grad_clip: float = 5.0
-    #: Train only the heads that read the decoder (mode scorer and single guess); every other
-    #: weight stays as loaded (``--init``). The best checkpoint is then chosen by the validation
-    #: ADE of the lead path (``val_ade1``), since the modes' minADE_K does not change.
-    heads_only: bool = False
     val_every: int = 1
 
 

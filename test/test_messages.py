@@ -380,3 +380,7 @@ def test_diagnostics_show_fallbacks_lag_frame_and_ranking() -> None:
     ranked = Health(**base, ranked=True, input_lag_ms=float("nan"))
     values = {kv.key: kv.value for kv in diagnostics_message(ranked, 0, "n").status[0].values}
     assert values["modes"].startswith("ranked") and values["input lag (ms)"] == "n/a"
+    assert "most probable" in values["modes"]
+    guess = Health(**base, ranked=True, guess_first=True)
+    values = {kv.key: kv.value for kv in diagnostics_message(guess, 0, "n").status[0].values}
+    assert values["modes"].startswith("ranked, single guess first")

@@ -126,7 +126,7 @@ def score(ticks: list[TickResult], truth: GroundTruth, k: int, cvm3_angle_deg: f
     """minADE_k / minFDE_k of every model prediction whose 12 future steps are all in the ground truth.
 
     Returns ``{"model", "top1", "cv", "cvm3"}`` tallies over the same predictions: ``top1`` is the model's first
-    (most likely) path alone; the baselines predict from the history the node gave the model
+    (single guess, or most likely) path alone; the baselines predict from the history the node gave the model
     (``TickResult.history`` of the predicted tracks); CV has one path, CVM-3 is scored on its first ``k`` paths.
     """
     tallies = {name: ErrorTally() for name in ("model", "top1", *BASELINES)}
@@ -237,7 +237,10 @@ def summary(result: ReplayResult, bag_name: str) -> str:
                 f"model / CVM-3 = {t.ade / fan.ade:.2f} x ADE, {t.fde / fan.fde:.2f} x FDE"
             )
             top = result.baselines.get("top1", ErrorTally())
-            ranking = "most likely" if any(r.ranked for r in result.ticks) else "first (the modes are unranked)"
+            if any(r.guess_first for r in result.ticks):
+                ranking = "first (its single guess)"
+            else:
+                ranking = "most likely" if any(r.ranked for r in result.ticks) else "first (the modes are unranked)"
             lines.append(f"the model's {ranking} path alone: ADE_1 = {top.ade:.3f} m, FDE_1 = {top.fde:.3f} m "
                          f"({top.ade / cv.ade:.2f} x constant velocity's ADE)")
     else:

@@ -79,6 +79,7 @@ class Health:
     while it is not empty. ``input_lag_ms``: median lag of the tracker messages'
     newest stamp behind the clock at receipt (recent messages). ``missed_ticks``:
     timer periods that passed with no tick (counted in ``deadline_misses`` too).
+    ``ranked`` / ``guess_first``: the model scores its modes / publishes its single guess as mode 0.
     """
 
     tracks_held: int
@@ -98,5 +99,6 @@ class Health:
     scene_groups: int = 0
     global_frame: str = "map"
     ranked: bool = False
+    guess_first: bool = False
     problems: list[str] = field(default_factory=list)
 

@@ -26,10 +26,9 @@ Data flow for a batch (B scenes, T = T_obs steps, N nodes, C = n_en):
    decoder state and the mode's own (detached) displacements, trained with
    cross-entropy to the best mode, so modes come with probabilities and a rank.
 
-7. ``GuessHead`` (our addition, ``single_guess``): one more path per node, trained with the
-   plain ADE on every sample (the path of least expected error; best-of-K trains each mode only
-   where it wins). It is candidate K (after the K modes) in the outputs, and the mode scorer
-   scores it with them.
+7. The single guess (our addition, ``guess_mode``): one of the K modes is also trained with its
+   own ADE on every sample (:func:`stgnit_loss`), so it is the path of least expected error
+   (best-of-K trains each mode only where it wins); the predictor publishes it first.
 
 Our addition (``decoder_skip``): the decoder also receives the last hidden
 state of ``GRU_vf`` of its node, so the motion state reaches the decoder without
@@ -224,26 +223,6 @@ class ModeScorer(nn.Module):
         return self.net(torch.cat([pooled, disp.detach().reshape(r, k, -1)], dim=-1)).squeeze(-1)
 
 
-class GuessHead(nn.Module):
-    """Single guess: ``[R, T_pred, D]`` decoder states and ``[R, T_pred, K, 2]`` mode displacements
-    -> ``[R, T_pred, 2]`` displacements of one path.
-
-    Per step an MLP (3 layers) of the decoder state and the K modes' displacements at that step
-    (detached: the head reads the modes, it does not shape them). Its last layer starts at zero,
-    so an untrained head gives the velocity prior's path (constant velocity) or standing still.
-    """
-
-    def __init__(self, state: int, k: int, hidden: int = 64) -> None:
-        super().__init__()
-        self.net = nn.Sequential(nn.Linear(state + 2 * k, hidden), nn.PReLU(), nn.Linear(hidden, hidden), nn.PReLU(), nn.Linear(hidden, 2))
-        nn.init.zeros_(self.net[-1].weight)
-        nn.init.zeros_(self.net[-1].bias)
-
-    def forward(self, states: torch.Tensor, disp: torch.Tensor) -> torch.Tensor:
-        r, t_len = disp.shape[:2]
-        return self.net(torch.cat([states, disp.detach().reshape(r, t_len, -1)], dim=-1))
-
-
 class STGCN(nn.Module):
     """Option ``adjacency="scalar"``: graph convolution whose adjacency is a softmax of one
     learned score per edge (from its compensated embedding), then temporal conv."""
@@ -363,23 +342,8 @@ class STGNIT(nn.Module):
             nn.Linear(h, cfg.num_modes * 2),
         )
         self.ModeScorer = ModeScorer(2 * cfg.bigru_hidden, cfg.t_pred) if cfg.mode_head else None
-        self.GuessHead = GuessHead(2 * cfg.bigru_hidden, cfg.num_modes) if cfg.single_guess else None
-
-    @property
-    def guess_index(self) -> int | None:
-        """Index of the single guess among the outputs: K (the head, ``single_guess``), ``guess_mode``, or None."""
-        if self.GuessHead is not None:
-            return self.config.num_modes
-        return self.config.guess_mode
-
-    @property
-    def num_candidates(self) -> int:
-        """Paths in the outputs: the K modes, plus the single guess (last) with ``single_guess``."""
-        return self.config.num_modes + (1 if self.GuessHead is not None else 0)
-
-    def heads(self) -> list[nn.Module]:
-        """The heads that read the decoder (mode scorer, single guess): what ``heads_only`` trains."""
-        return [m for m in (self.ModeScorer, self.GuessHead) if m is not None]
+        if cfg.guess_mode is not None and not 0 <= cfg.guess_mode < cfg.num_modes:
+            raise ValueError(f"guess_mode must be a mode index in [0, {cfg.num_modes}), got {cfg.guess_mode}")
 
     # -- graph helpers ---------------------------------------------------
     def connected_pairs(self, batch: GraphBatch) -> torch.Tensor:
@@ -437,12 +401,12 @@ class STGNIT(nn.Module):
             rows: ``[B, N]`` bool, the nodes to decode (the decoder is per node); others are 0. None = all.
 
         Returns:
-            ``([B, K', T_pred, N, 2]`` predicted positions (scene-relative), ``[B, K', N]`` mode logits
-            (0 without a mode head)); ``K' = num_candidates``: the K modes, then the single guess.
+            ``([B, K, T_pred, N, 2]`` predicted positions (scene-relative), ``[B, K, N]`` mode logits
+            (0 without a mode head)).
         """
         cfg = self.config
         b, _, n, _ = x.shape
-        k = self.num_candidates
+        k = cfg.num_modes
         x = x * batch.node_mask[:, None, :, None]
         y = self.STGCN(x, edges, pairs) * batch.node_mask[:, None, :, None]
         z = self.TECN(y.permute(0, 1, 3, 2), batch.node_mask)  # [B, T_pred, n_de, N]
@@ -458,14 +422,9 @@ class STGNIT(nn.Module):
         if cfg.decoder_skip:
             dec = torch.cat([dec, h.unsqueeze(1).expand(-1, cfg.t_pred, -1)], dim=-1)
         out, _ = self.BiGRU(dec)
-        disp = self.MLP(out).reshape(-1, cfg.t_pred, cfg.num_modes, 2)
+        disp = self.MLP(out).reshape(-1, cfg.t_pred, k, 2)
         if cfg.velocity_prior:
             disp = disp + last_vel[:, None, None, :]
-        if self.GuessHead is not None:
-            guess = self.GuessHead(out, disp)
-            if cfg.velocity_prior:
-                guess = guess + last_vel[:, None, :]
-            disp = torch.cat([disp, guess[:, :, None, :]], dim=2)  # [R, T_pred, K + 1, 2]
         if self.ModeScorer is not None:
             logits = self.ModeScorer(out, disp.permute(0, 2, 1, 3))  # [R, K]
         else:
@@ -482,8 +441,7 @@ class STGNIT(nn.Module):
         return paths, logits.reshape(b, n, k).permute(0, 2, 1)
 
     def forward(self, batch: GraphBatch) -> tuple[torch.Tensor, torch.Tensor]:
-        """Predicted positions ``[B, K', T_pred, N, 2]`` (scene-relative) and mode logits ``[B, K', N]``
-        (``K' = num_candidates``)."""
+        """Predicted positions ``[B, K, T_pred, N, 2]`` (scene-relative) and mode logits ``[B, K, N]``."""
         x, h_last = self.encode_all_nodes(batch.features, batch.codes)
         pairs = self.connected_pairs(batch)
         edges = self.encode_edges(batch.features, batch.codes, pairs)
@@ -550,16 +508,15 @@ def best_mode(pred: torch.Tensor, batch: GraphBatch) -> torch.Tensor:
 
 def stgnit_loss(
     pred: torch.Tensor, logits: torch.Tensor, batch: GraphBatch, mode_weight: float, normaliser: float | None = None,
-    expected_weight: float = 0.0, expected_detach: bool = False, guess_weight: float | None = None,
-    guess_mode: int | None = None,
+    expected_weight: float = 0.0, expected_detach: bool = False, guess_mode: int | None = None,
+    guess_weight: float = 1.0,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Training loss: best-of-K ADE + ``mode_weight`` x cross-entropy of the mode logits to the best
     mode (+ ``expected_weight`` x the expected ADE under the mode probabilities, our option)
-    (+ ``guess_weight`` x the ADE of the single guess, when it is given: ``pred``'s last path is
-    then the guess, best-of-K runs over the others, and the cross-entropy's target is the best of
-    all K + 1; or, with ``guess_mode``, the guess is that mode of the K and takes part in best-of-K).
+    (+ ``guess_weight`` x the ADE of mode ``guess_mode``, the single guess, on every scored node; it
+    also takes part in best-of-K and in the cross-entropy like any mode).
 
-    pred ``[B, K, T_pred, N, 2]``, logits ``[B, K, N]`` (K + 1 with a guess). Every term is a sum over the scored
+    pred ``[B, K, T_pred, N, 2]``, logits ``[B, K, N]``. Every term is a sum over the scored
     nodes divided by ``normaliser`` (default: their count), so data-parallel ranks can divide
     by the global count and stay in step with one process on the whole batch.
     The expected ADE ``sum_k softmax(logits)_k * ADE_k`` trains the likely modes to be accurate
@@ -568,22 +525,19 @@ def stgnit_loss(
     term carry no gradient (it shapes the paths, not the mode head).
     Returns the loss and its parts (per scored node, for logging).
     """
-    err = torch.linalg.norm(pred - batch.future.unsqueeze(1), dim=-1).mean(dim=2)  # [B, K(+1), N]
-    separate = guess_weight is not None and guess_mode is None  # the guess is pred's last path, not a mode
-    modes = err[:, :-1] if separate else err
-    best = modes.min(dim=1)
+    err = torch.linalg.norm(pred - batch.future.unsqueeze(1), dim=-1).mean(dim=2)  # [B, K, N]
+    best = err.min(dim=1)
     mask = batch.future_mask.to(err.dtype)
     count = float(mask.sum())
     norm = normaliser if normaliser is not None else max(count, 1.0)
     per_node = max(count, 1.0)
     ade = (best.values * mask).sum() / norm
-    target = err.argmin(dim=1) if separate else best.indices
-    ce = torch.nn.functional.cross_entropy(logits, target.detach(), reduction="none")  # [B, N]
+    ce = torch.nn.functional.cross_entropy(logits, best.indices.detach(), reduction="none")  # [B, N]
     ce = (ce * mask).sum() / norm
     loss = ade + mode_weight * ce if mode_weight > 0 else ade
     parts = {"ade": float(ade.detach()) * norm / per_node, "ce": float(ce.detach()) * norm / per_node}
-    if guess_weight is not None:
-        guess = (err[:, -1 if guess_mode is None else guess_mode] * mask).sum() / norm
+    if guess_mode is not None:
+        guess = (err[:, guess_mode] * mask).sum() / norm
         loss = loss + guess_weight * guess
         parts["guess_ade"] = float(guess.detach()) * norm / per_node
     if expected_weight > 0:

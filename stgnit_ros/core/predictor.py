@@ -113,22 +113,16 @@ def permute_batch(batch: GraphBatch, perm: torch.Tensor) -> GraphBatch:
     )
 
 
-def rank_modes(
-    paths: np.ndarray, probabilities: np.ndarray, keep: int | None = None, lead: int | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Candidates sorted by probability, most likely first, per track: ``[K', T, N, 2]``, ``[K', N]``
-    -> ``[K, T, N, 2]``, ``[K, N]``, the first ``keep`` (default all K') with their probabilities
-    renormalised to sum to 1. ``lead``: the candidate put first whatever its probability (the
-    single guess), the others following by probability. Tracks with NaN probabilities keep their
-    order; ties keep the model's order."""
+def rank_modes(paths: np.ndarray, probabilities: np.ndarray, lead: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Modes sorted by probability, most likely first, per track: ``[K, T, N, 2]``, ``[K, N]``
+    -> the same, reordered. ``lead``: the mode put first whatever its probability (the single
+    guess, ``ModelConfig.guess_mode``), the others following by probability. Tracks with NaN
+    probabilities keep their order (after the lead); ties keep the model's order."""
     key = np.where(np.isfinite(probabilities), -probabilities, 0.0)
     if lead is not None:
         key[lead] = -2.0  # below every -probability
-    order = np.argsort(key, axis=0, kind="stable")[:keep]  # [K, N]
-    prob = np.take_along_axis(probabilities, order, axis=0)
-    if keep is not None and keep < len(probabilities):
-        prob = prob / prob.sum(axis=0, keepdims=True)
-    return np.take_along_axis(paths, order[:, None, :, None], axis=0), prob
+    order = np.argsort(key, axis=0, kind="stable")  # [K, N]
+    return np.take_along_axis(paths, order[:, None, :, None], axis=0), np.take_along_axis(probabilities, order, axis=0)
 
 
 def save_checkpoint(path: Path | str, model: STGNIT, config: StgnitConfig, meta: dict | None = None) -> None:
@@ -150,10 +144,8 @@ class Prediction:
         probabilities: ``[K, N]`` probability of each mode (modes sorted by it,
             most likely first; they sum to 1 per predicted track; NaN for tracks
             not predicted). A model without a mode-scoring head gives 1/K each.
-            A model with a single guess (``single_guess``, ``lead_with_guess``)
-            puts it first and the K - 1 most probable modes after it, sorted;
-            the probabilities are then the scorer's over these K paths
-            (the chance that each is the closest of them).
+            A model with a single guess (``guess_mode``) puts that mode first
+            whatever its probability, the others after it sorted.
     """
 
     paths: np.ndarray
@@ -210,11 +202,8 @@ class TwoPassPredictor:
 
     @property
     def lead(self) -> int | None:
-        """The network's output put first in the published paths (its single guess), or None."""
-        cfg = self.config.model
-        if cfg.single_guess:
-            return cfg.num_modes if cfg.lead_with_guess else None
-        return cfg.guess_mode
+        """The mode put first in the published paths (the single guess, ``guess_mode``), or None."""
+        return self.config.model.guess_mode
 
     @property
     def ranked(self) -> bool:
@@ -272,8 +261,8 @@ class TwoPassPredictor:
         stage: str,
         reuse: tuple[Encodings, np.ndarray] | None = None,
     ) -> tuple[list[tuple[np.ndarray, np.ndarray]], Encodings]:
-        """One batched pass: per scene (input order) ``[K', T_pred, N, 2]`` world paths and ``[K', N]``
-        mode probabilities (model order: the K modes, then the single guess if any), and the pass's encodings."""
+        """One batched pass: per scene (input order) ``[K, T_pred, N, 2]`` world paths and ``[K, N]``
+        mode probabilities (model order of the modes), and the pass's encodings."""
         tm = self.timings
         t = time.perf_counter()
         scenes = [build_scene(h, p, o) for h, p, o in zip(histories, predicts, obstacles)]
@@ -343,9 +332,8 @@ class TwoPassPredictor:
             chosen = [np.zeros((0, 2))] * len(hs)
             t = time.perf_counter()
             if use_obstacles and self.config.obstacles.enabled:
-                k = self.num_modes  # from the modes, not the single guess (as in training)
                 chosen = [
-                    g.select(f[:k][:, :, p].reshape(-1, 2)) if g is not None and p.any() else np.zeros((0, 2))
+                    g.select(f[:, :, p].reshape(-1, 2)) if g is not None and p.any() else np.zeros((0, 2))
                     for g, (f, _), p in zip(gs, first, ps)
                 ]
             self.timings["obstacles"] += time.perf_counter() - t
@@ -360,8 +348,8 @@ class TwoPassPredictor:
                     final[i] = paths
             stop = self.stops_at_obstacles(use_obstacles)
             for (paths, prob), h, g, p, c, (first_paths, first_prob) in zip(final, hs, gs, ps, chosen, first):
-                paths, prob = rank_modes(paths, prob, self.num_modes, self.lead)
-                pred = Prediction(paths, p, c, rank_modes(first_paths, first_prob, self.num_modes, self.lead)[0], prob)
+                paths, prob = rank_modes(paths, prob, self.lead)
+                pred = Prediction(paths, p, c, rank_modes(first_paths, first_prob, self.lead)[0], prob)
                 if stop:
                     t = time.perf_counter()
                     pred = stopped(pred, h, g)

@@ -154,7 +154,7 @@ class TickResult:
         frame_id: ``global_frame``, always (the tracks, the paths, the fallbacks).
         ids: ``[P]`` int64 ids of the predicted tracks; namespaces: ``[P]`` their
             marker namespaces (object array of str).
-        paths: ``[K, T_PRED, P, 2]`` predicted positions, most likely mode first.
+        paths: ``[K, T_PRED, P, 2]`` predicted positions, mode 0 first (the single guess, or the most likely mode).
         incomplete: ``[P]`` bool, history had a gap.
         scene_ids, scene_namespaces: ``[S]`` every track with an observation in the
             window; history: ``[T_OBS, S, 2]`` their histories; predicted: ``[S]`` bool.
@@ -163,6 +163,8 @@ class TickResult:
         withdrawn_ids: ids published at the previous tick (as model or fallback paths) and not now.
         probabilities: ``[K, P]`` probability of each mode (1/K each when the model does not rank them).
         ranked: the model scores its modes (``probabilities`` are learned).
+        guess_first: mode 0 is the model's single guess (``ModelConfig.guess_mode``: trained for the least
+            expected error), the other modes follow by probability; False: mode 0 is the most probable.
         fallback_ids, fallback_namespaces: ``[F]`` tracks in the window the model did not
             predict (when ``publish_fallback``); fallback_paths: ``[T_PRED, F, 2]``;
             fallback_kind: ``[F]`` ``"cv"`` | ``"stationary"``; fallback_radius: ``[F]`` m
@@ -188,6 +190,7 @@ class TickResult:
     withdrawn_ids: np.ndarray
     probabilities: np.ndarray | None = None
     ranked: bool = False
+    guess_first: bool = False
     fallback_ids: np.ndarray = field(default_factory=_empty_ids)
     fallback_namespaces: np.ndarray = field(default_factory=_empty_objects)
     fallback_paths: np.ndarray = field(default_factory=lambda: np.zeros((T_PRED, 0, 2)))
@@ -764,6 +767,7 @@ class PredictionService:
             withdrawn_ids=withdrawn,
             probabilities=pred.probabilities[:k][:, predicted],
             ranked=bool(getattr(self.predictor, "ranked", False)),
+            guess_first=getattr(self.predictor, "lead", None) is not None,
             fallback_ids=fb_ids,
             fallback_namespaces=namespaces[fb],
             fallback_paths=fb_paths,
@@ -925,5 +929,6 @@ class PredictionService:
             scene_groups=last.scene_groups if last else 0,
             global_frame=cfg.global_frame,
             ranked=bool(getattr(self.predictor, "ranked", False)),
+            guess_first=getattr(self.predictor, "lead", None) is not None,
             problems=problems,
         )

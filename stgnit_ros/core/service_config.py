@@ -66,7 +66,7 @@ class ServiceConfig:
                                     "(constant velocity, or stationary with fallback_radius_m when the speed is unknown)")
     fallback_radius_m: float = _param(0.5, "m: radius around a stationary fallback", 0.0, 10.0)
     cloud_horizon_s: float = _param(4.8, "s: predicted points up to this far ahead go into predicted_points", 0.4, 4.8)
-    cloud_modes: str = _param("all", "modes in predicted_points: 'all', 'top1' (most likely) or 'above' "
+    cloud_modes: str = _param("all", "modes in predicted_points: 'all', 'top1' (mode 0: the single guess, or the most likely) or 'above' "
                               "(probability >= cloud_min_probability)")
     cloud_min_probability: float = _param(0.0, "with cloud_modes 'above': modes below this probability are left out", 0.0, 1.0)
     cloud_inflation_m: float = _param(0.0, "m: 0 = one point per predicted position; > 0 adds a ring of points at this radius "

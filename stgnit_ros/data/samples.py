@@ -120,8 +120,7 @@ class TrainingSamples:
 
 def two_pass_scenes(model: torch.nn.Module, samples: TrainingSamples, indices: list[int], device: str) -> list[SceneGraph]:
     """The scenes the network trains on for ``indices``: each window's second-pass scene (obstacle
-    nodes from the model's own first-pass modes, run here without gradient; as at inference, not
-    from the single guess) where it has one, else its first pass."""
+    nodes from the model's own first pass, run here without gradient) where it has one, else its first pass."""
     items = [samples.inputs(i) for i in indices]
     scenes = [item[0] for item in items]
     with_map = [k for k, i in enumerate(indices) if samples.obstacle_nodes(i) is not None and scenes[k].predict.any()]
@@ -132,7 +131,7 @@ def two_pass_scenes(model: torch.nn.Module, samples: TrainingSamples, indices: l
     with torch.no_grad():
         paths, _ = model(collate([scenes[k] for k in with_map]).to(device))
     model.train(was_training)
-    paths = paths[:, : model.config.num_modes].cpu().numpy().astype(np.float64)  # [B', K, T_pred, N, 2]
+    paths = paths.cpu().numpy().astype(np.float64)  # [B', K, T_pred, N, 2]
     for row, k in enumerate(with_map):
         n = scenes[k].num_nodes
         second = samples.second_pass(indices[k], items[k], paths[row][:, :, :n])

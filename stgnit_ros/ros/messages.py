@@ -49,7 +49,7 @@ LINE_STRIP = 4
 #: CUBE, SPHERE, CYLINDER, MESH_RESOURCE: the marker types that are pedestrians.
 BODY_TYPES = frozenset({1, 2, 3, 10})
 
-#: Namespace of the model's paths of mode ``k`` (rank order, 0 = most likely).
+#: Namespace of the model's paths of mode ``k`` (published order: 0 = the single guess, or the most likely).
 PATH_NAMESPACE = "stgnit/mode{k}"
 PATH_WIDTH_M = 0.06
 #: Marker colour of a model path from its mode probability: ``LOW_COLOUR`` at 0 to ``HIGH_COLOUR`` at 1;
@@ -68,7 +68,7 @@ SOURCE_MODEL = 0
 SOURCE_FALLBACK_CV = 1
 SOURCE_FALLBACK_STATIONARY = 2
 _FALLBACK_SOURCE = {"cv": SOURCE_FALLBACK_CV, "stationary": SOURCE_FALLBACK_STATIONARY}
-#: ``cloud_modes`` values: every published mode, the most likely only, modes at or above ``cloud_min_probability``.
+#: ``cloud_modes`` values: every published mode, mode 0 only, modes at or above ``cloud_min_probability``.
 CLOUD_MODES = ServiceConfig.CLOUD_MODES
 #: Points of the ring drawn around a point when it is inflated (``cloud_inflation_m`` > 0, stationary fallbacks).
 RING_POINTS = 8
@@ -228,6 +228,15 @@ def occupancy_grid_message(grid: OccupancyMap, stamp_ns: int, frame_id: str | No
 # --- output ---------------------------------------------------------------------
 
 
+def mode_order(ranked: bool, guess_first: bool) -> str:
+    """What mode 0 and the order of the published modes mean (``/diagnostics`` "modes")."""
+    if not ranked:
+        return "unranked (probability 1/K each)"
+    if guess_first:
+        return "ranked, single guess first (mode 0: trained for the least expected error; the others by probability)"
+    return "ranked (the model scores its modes; mode 0 the most probable)"
+
+
 def mode_probabilities(result: TickResult) -> np.ndarray:
     """``[K, P]`` probability of each published mode of each predicted track (1/K where one is not finite)."""
     n_modes, _, n_tracks, _ = result.paths.shape
@@ -329,8 +338,8 @@ def predicted_points(result: TickResult, config: ServiceConfig | None = None) ->
     """Structured points (:data:`POINT_DTYPE`) of the model's paths and the fallbacks, shaped by ``config``'s ``cloud_*``.
 
     - ``cloud_horizon_s``: future steps with ``t <= cloud_horizon_s`` (at least the first);
-    - ``cloud_modes``: ``all`` published modes, ``top1`` (mode 0, the most likely), or ``above``: modes with
-      probability >= ``cloud_min_probability``, and always each track's most likely one (nobody leaves the cloud);
+    - ``cloud_modes``: ``all`` published modes, ``top1`` (mode 0: the single guess, or the most likely), or ``above``: modes with
+      probability >= ``cloud_min_probability``, and always each track's mode 0 (nobody leaves the cloud);
     - ``cloud_inflation_m`` > 0: each point also gets a ring of ``RING_POINTS`` points at that radius; stationary
       fallbacks get one at ``max(cloud_inflation_m, fallback_radius)`` in any case.
 
@@ -433,7 +442,7 @@ def diagnostics_message(health: Health, stamp_ns: int, name: str, warn: str = ""
         "input lag (ms)": "n/a" if not np.isfinite(health.input_lag_ms) else f"{health.input_lag_ms:.1f}",
         "scene groups": health.scene_groups,
         "global frame": health.global_frame,
-        "modes": "ranked (the model scores its modes)" if health.ranked else "unranked (probability 1/K each)",
+        "modes": mode_order(health.ranked, health.guess_first),
     }
     values.update({f"dropped: {k}": v for k, v in health.dropped.items()})
     values.update({f"skipped: {k}": v for k, v in health.skipped.items()})

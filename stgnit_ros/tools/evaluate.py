@@ -78,8 +78,9 @@ def model_path(weights: Path, model: str, scene: str) -> Path:
 
 
 def _score(tally: SceneTally, model: str, cond: str, w: Window, paths: np.ndarray, probabilities: np.ndarray | None = None) -> None:
-    """Tally minADE_K/minFDE_K, the first path's ADE_1/FDE_1 (a ranked model's most likely mode, a
-    baseline's first path), the points inside obstacles and, with ``probabilities [K, N]``, the reliability pairs."""
+    """Tally minADE_K/minFDE_K, the first path's ADE_1/FDE_1 (a model's first published path: its single
+    guess, else its most likely mode; a baseline's first path), the points inside obstacles and, with
+    ``probabilities [K, N]``, the reliability pairs."""
     m = w.scored
     ade, fde = min_ade_fde(paths[:, :, m], w.future[:, m])
     incomplete = ~complete_condition(w.history[:, m])
@@ -390,8 +391,8 @@ def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
         "",
         "## Top-ranked mode (ADE_1/FDE_1)",
         "",
-        "K = 1: STGN-IT's most likely mode (modes sorted by the mode head's probability), CVM's path, "
-        "CVM-3's first path (= CVM).",
+        "K = 1: STGN-IT's first published path (the single guess, `guess_mode`, with the shipped weights; "
+        "for a model without one the most likely mode), CVM's path, CVM-3's first path (= CVM).",
         "",
         "| scene | model | f | p | p-c |",
         "|---|---|---|---|---|",
@@ -403,7 +404,8 @@ def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
     rel = res.get("reliability", {}).get("stgnit", {})
     if rel:
         lines += ["", "## Reliability of the top mode (scenes pooled)", "",
-                  "Mean predicted probability of the top-ranked mode against how often it is the best of the K modes.", "",
+                  "Mean predicted probability of the first published path (the top-ranked mode) against how often it is "
+                  "the best of the K modes.", "",
                   "| condition | probability bin | n | mean probability | top mode is best |", "|---|---|---|---|---|"]
         for c in CONDITIONS:
             for r in rel.get(c, []):

@@ -11,8 +11,7 @@ global batch and takes its share; the loss is normalised by the global count of
 scored pedestrians, so the processes stay in step with one process on the same
 global batch (``--nnodes`` for several machines works the same way).
 
-Writes ``OUT/best.pt`` (lowest validation minADE_3; with ``train.heads_only`` the lowest
-validation ADE of the lead path), ``OUT/last.pt`` (for
+Writes ``OUT/best.pt`` (lowest validation minADE_3), ``OUT/last.pt`` (for
 ``--resume``) and ``OUT/log.jsonl`` (one line per epoch: losses, time).
 
 ``--resume`` continues a run (weights, optimiser, schedule, best validation loss, minutes).
@@ -131,7 +130,7 @@ class Parallel:
 def batch_loss(
     model: torch.nn.Module, samples: TrainingSamples, indices: list[int], device: str, mode_weight: float,
     par: Parallel, rng: np.random.Generator | None, two_pass: bool, expected_weight: float = 0.0,
-    expected_detach: bool = False, guess_weight: float | None = None, guess_mode: int | None = None,
+    expected_detach: bool = False, guess_mode: int | None = None, guess_weight: float = 1.0,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of this rank's ``indices`` of one global batch, normalised by the global count of scored
     pedestrians (so the gradients averaged by DDP equal one process's on the whole batch).
@@ -149,21 +148,21 @@ def batch_loss(
     count = par.sum([float(batch.future_mask.sum())])[0]
     pred, logits = model(batch)
     loss, parts = stgnit_loss(pred, logits, batch, mode_weight, normaliser=max(count, 1.0), expected_weight=expected_weight,
-                               expected_detach=expected_detach, guess_weight=guess_weight, guess_mode=guess_mode)
+                               expected_detach=expected_detach, guess_mode=guess_mode, guess_weight=guess_weight)
     return loss * par.world, parts
 
 
 def evaluate_loss(model: STGNIT, samples: TrainingSamples, batch_size: int, device: str, par: Parallel | None = None,
                   two_pass: bool = True) -> tuple[float, float]:
     """Pedestrian-weighted ``(minADE_K of the K modes, ADE of the lead path)`` over ``samples`` as at
-    inference (two passes, no augmentation; the lead path as :func:`core.predictor.rank_modes`
-    publishes it first); with several ranks each takes a share and the figures are their total."""
+    inference (two passes, no augmentation; the lead path is the one :func:`core.predictor.rank_modes`
+    publishes first: the single guess, else the most probable mode); with several ranks each takes a
+    share and the figures are their total."""
     par = par or Parallel()
     model.eval()
     total, lead_total, count = 0.0, 0.0, 0.0
     idx = par.shard(np.arange(len(samples)))
-    k = model.config.num_modes
-    guess = model.guess_index if (model.GuessHead is None or model.config.lead_with_guess) else None
+    guess = model.config.guess_mode
     with torch.no_grad():
         for lo in range(0, len(idx), batch_size):
             chosen = [int(i) for i in idx[lo : lo + batch_size]]
@@ -172,7 +171,7 @@ def evaluate_loss(model: STGNIT, samples: TrainingSamples, batch_size: int, devi
             n = float(batch.future_mask.sum())
             if n:
                 pred, logits = model(batch)
-                total += float(best_of_k_ade_loss(pred[:, :k], batch)) * n
+                total += float(best_of_k_ade_loss(pred, batch)) * n
                 lead = torch.full_like(logits[:, 0], guess, dtype=torch.long) if guess is not None else logits.argmax(dim=1)  # [B, N]
                 lead_path = torch.take_along_dim(pred, lead[:, None, None, :, None], dim=1)
                 lead_total += float(best_of_k_ade_loss(lead_path, batch)) * n
@@ -180,18 +179,6 @@ def evaluate_loss(model: STGNIT, samples: TrainingSamples, batch_size: int, devi
     model.train()
     total, lead_total, count = par.sum([total, lead_total, count])
     return total / max(count, 1.0), lead_total / max(count, 1.0)
-
-
-def load_init_weights(model: STGNIT, state_dict: dict[str, torch.Tensor]) -> list[str]:
-    """Load ``--init`` weights into ``model``: every key must match, except that a model with heads
-    the checkpoint lacks (``single_guess`` added to a model trained without) keeps those heads'
-    fresh initial weights. Returns the names of the weights left fresh."""
-    missing, unexpected = model.load_state_dict(state_dict, strict=False)
-    fresh_ok = tuple(f"{name}." for name in ("GuessHead",))
-    wrong = [m for m in missing if not m.startswith(fresh_ok)]
-    if unexpected or wrong:
-        raise RuntimeError(f"--init checkpoint does not match the model: missing {wrong}, unexpected {list(unexpected)}")
-    return list(missing)
 
 
 def train(
@@ -223,14 +210,8 @@ def train(
     train_set = TrainingSamples(train_w, cfg.ordering, cfg.obstacles, gap_prob=tcfg.augment_gap_prob, seed=tcfg.seed + par.rank)
     val_set = TrainingSamples(val_w, cfg.ordering, cfg.obstacles)
     model = STGNIT(cfg.model).to(tcfg.device)
-    if tcfg.heads_only:
-        if not model.heads():
-            raise ValueError("train.heads_only needs a mode head or a single guess (model.mode_head / model.single_guess)")
-        head_params = {id(p) for head in model.heads() for p in head.parameters()}
-        for p in model.parameters():
-            p.requires_grad_(id(p) in head_params)
     net = DDP(model, find_unused_parameters=True) if par.world > 1 else model
-    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=tcfg.lr)
+    opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
     # Cosine decay over the planned epochs (to lr_min_ratio * lr).
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(tcfg.epochs, 1), eta_min=tcfg.lr * tcfg.lr_min_ratio)
     start_epoch, best, elapsed_before = 0, float("inf"), 0.0
@@ -245,10 +226,10 @@ def train(
     else:
         init_record = None
         if init is not None:
-            # Weights only; the architecture must match (but for heads the checkpoint lacks). The record says where they came from.
+            # Weights only; the architecture must match (strict load). The record says where they came from.
             src = torch.load(init, weights_only=False)
-            fresh = load_init_weights(model, src["state_dict"])
-            init_record = {"path": str(init), "meta": src.get("meta", {}), "fresh": fresh}
+            model.load_state_dict(src["state_dict"])
+            init_record = {"path": str(init), "meta": src.get("meta", {})}
         if log_path.exists() and lead:
             log_path.unlink()
     meta = {
@@ -286,7 +267,7 @@ def train(
             loss, parts = batch_loss(net, train_set, idx, tcfg.device, cfg.model.mode_loss_weight if cfg.model.mode_head else 0.0,
                                      par, rng if augment else None, tcfg.two_pass,
                                      cfg.model.expected_ade_weight if cfg.model.mode_head else 0.0, cfg.model.expected_ade_detach,
-                                     cfg.model.guess_loss_weight if model.guess_index is not None else None, cfg.model.guess_mode)
+                                     cfg.model.guess_mode, cfg.model.guess_loss_weight)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg.grad_clip)
@@ -305,7 +286,7 @@ def train(
         if tcfg.lr_schedule != "time":
             sched.step()
         val_ade, val_ade1 = evaluate_loss(model, val_set, 64, tcfg.device, par, tcfg.two_pass)
-        val = val_ade1 if tcfg.heads_only else val_ade  # the figure the best checkpoint is chosen by
+        val = val_ade  # the figure the best checkpoint is chosen by
         elapsed = time.time() - t0
         record = {
             "epoch": epoch, "train_loss": float(np.mean(losses)) if losses else None, "train_ce": float(np.mean(ces)) if ces else None,
@@ -319,7 +300,8 @@ def train(
                 fh.write(json.dumps(record) + "\n")
             if progress:
                 print(json.dumps(record), flush=True)
-            state = {"config": cfg.to_dict(), "state_dict": model.state_dict(), "meta": {**meta, "epoch": epoch, "val_ade": val_ade, "val_ade1": val_ade1}}
+            state = {"config": cfg.to_dict(), "state_dict": model.state_dict(),
+                     "meta": {**meta, "epoch": epoch, "val_ade": val_ade, "val_ade1": val_ade1}}
             if val < best:
                 torch.save(state, best_path)
             torch.save(
