@@ -1,8 +1,8 @@
 """Stored figures of the shipped weights on a fixed evaluation subset (the regression fixture of test/test_weights.py).
 
 For every checkpoint ``stgnit_ros/weights/*.pt``: its sha256 and, on each subset, minADE_3 and ADE_1 (the
-first published path: the single guess, or the most likely mode) in metres, pedestrian-weighted over the scored pedestrians, both passes (obstacle nodes
-where the subset has a map). Subsets:
+first published path: the single guess, or the most likely mode) in metres, pedestrian-weighted over the
+scored pedestrians, both passes (obstacle nodes where the subset has a map). Subsets:
 
 - ``synthetic`` (always): 24 seeded scenes of straight walkers with occlusion gaps, every other one with a
   map of pillars (:func:`synthetic_subset`).
