@@ -247,18 +247,24 @@ def test_mode_probabilities_sum_to_one_are_sorted_and_rank_the_paths() -> None:
     np.testing.assert_allclose(q[:, ok], 1.0 / 3.0, atol=1e-7)
 
 
-def test_one_mode_at_the_service_is_the_most_likely_path(small_checkpoint) -> None:
+def service_ticks(checkpoint, ks: tuple[int, ...] = (1, 3)) -> dict:
+    """``{k: (service, tick)}``: a service on ``checkpoint`` publishing ``k`` modes, fed 6 walkers for 8 steps, ticked once."""
     from stgnit_ros.core.service import PredictionService, ServiceConfig, TrackUpdate
 
     step, b0 = 400_000_000, 1_000_000_000_000
     hist, _ = walking_scene(6, seed=8)
     results = {}
-    for k in (1, 3):
-        service = PredictionService.from_config(ServiceConfig(model_path=str(small_checkpoint), num_modes=k), log=lambda *_: None)
+    for k in ks:
+        service = PredictionService.from_config(ServiceConfig(model_path=str(checkpoint), num_modes=k), log=lambda *_: None)
         for j in range(8):
             stamp = b0 - (7 - j) * step
             service.ingest_tracks(TrackUpdate.observations(np.arange(6), hist[j], stamp, "map"), stamp)
         results[k] = (service, service.tick(b0 + round(service.config.tick_delay_s * 1e9)))
+    return results
+
+
+def test_one_mode_at_the_service_is_the_most_likely_path(small_checkpoint) -> None:
+    results = service_ticks(small_checkpoint)
     (_, one), (service3, three) = results[1], results[3]
     assert one.paths.shape[0] == 1 and three.paths.shape[0] == 3 and len(one.ids) == 6
     np.testing.assert_array_equal(one.ids, three.ids)

@@ -14,7 +14,17 @@ from stgnit_ros.core.model import STGNIT, stgnit_loss
 from stgnit_ros.core.ordering import inverse_permutation
 from stgnit_ros.core.predictor import prepare_scene, rank_modes
 from test.conftest import walking_scene
-from test.test_model_v2 import _batch, predictor_for
+from test.test_model_v2 import _batch, predictor_for, service_ticks
+
+
+def raw_outputs(predictor, hist: np.ndarray, predict: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The network's own outputs on one scene, in input order, before any ranking: ``[K, T, N, 2]`` world
+    paths and ``[K, N]`` probabilities (first pass)."""
+    scene, order = prepare_scene(hist, predict, predictor.config.ordering)
+    with torch.no_grad():
+        out, logits = predictor.model(collate([scene]))
+    inv = inverse_permutation(order)
+    return out[0].numpy()[:, :, inv] + scene.origin, torch.softmax(logits[0], dim=0).numpy()[:, inv]
 
 
 def test_rank_modes_leads_with_the_guess_and_sorts_the_rest() -> None:
@@ -72,12 +82,7 @@ def test_predictor_publishes_the_anchored_guess_first_and_the_rest_by_probabilit
     hist, _ = walking_scene(7, seed=11, gap_prob=0.3)
     pred = predictor.predict(hist)
     ok = pred.predicted
-    scene, order = prepare_scene(hist, ok, predictor.config.ordering)
-    with torch.no_grad():
-        out, logits = predictor.model(collate([scene]))
-    inv = inverse_permutation(order)
-    raw = out[0].numpy()[:, :, inv] + scene.origin
-    raw_p = torch.softmax(logits[0], dim=0).numpy()[:, inv]
+    raw, raw_p = raw_outputs(predictor, hist, ok)
     for track in np.flatnonzero(ok):
         rest = [m for m in np.argsort(-raw_p[:, track], kind="stable") if m != 1]
         np.testing.assert_allclose(pred.paths[:, :, track], raw[[1, *rest], :, track], atol=1e-5)
@@ -91,32 +96,17 @@ def test_one_mode_at_the_service_is_the_single_guess(tmp_path) -> None:
     ``num_modes: 3`` the guess first, and the tick says so (``guess_first``)."""
     from stgnit_ros.config import StgnitConfig
     from stgnit_ros.core.predictor import save_checkpoint
-    from stgnit_ros.core.service import PredictionService, ServiceConfig, TrackUpdate
 
     torch.manual_seed(7)
     path = tmp_path / "guess.pt"
     save_checkpoint(path, STGNIT(ANCHORED), StgnitConfig(model=ANCHORED))
-    step, b0 = 400_000_000, 1_000_000_000_000
-    hist, _ = walking_scene(6, seed=8)
-    results = {}
-    for k in (1, 3):
-        service = PredictionService.from_config(ServiceConfig(model_path=str(path), num_modes=k), log=lambda *_: None)
-        for j in range(8):
-            stamp = b0 - (7 - j) * step
-            service.ingest_tracks(TrackUpdate.observations(np.arange(6), hist[j], stamp, "map"), stamp)
-        results[k] = (service, service.tick(b0 + round(service.config.tick_delay_s * 1e9)))
+    results = service_ticks(path)
     (_, one), (service3, three) = results[1], results[3]
     assert one.guess_first and three.guess_first and three.ranked
     np.testing.assert_allclose(one.paths[0], three.paths[0], atol=1e-6)
     # The network's own outputs on the same window: mode 0 published is raw mode 1 (the guess), whatever its probability.
-    hist3 = three.history
-    ok = prediction_condition(hist3)
-    scene, order = prepare_scene(hist3, ok, service3.predictor.config.ordering)
-    with torch.no_grad():
-        out, logits = service3.predictor.model(collate([scene]))
-    inv = inverse_permutation(order)
-    raw = out[0].numpy()[:, :, inv] + scene.origin
-    raw_p = torch.softmax(logits[0], dim=0).numpy()[:, inv]
+    ok = prediction_condition(three.history)
+    raw, raw_p = raw_outputs(service3.predictor, three.history, ok)
     assert (np.argmax(raw_p[:, ok], axis=0) != 1).any()  # somewhere the guess is not the most probable: still first
     np.testing.assert_allclose(one.paths[0], raw[1][:, ok], atol=1e-5)
     np.testing.assert_allclose(one.probabilities[0], raw_p[1, ok], atol=1e-6)
