@@ -239,8 +239,10 @@ def summary(result: ReplayResult, bag_name: str) -> str:
             top = result.baselines.get("top1", ErrorTally())
             if any(r.guess_first for r in result.ticks):
                 ranking = "first (its single guess)"
+            elif any(r.ranked for r in result.ticks):
+                ranking = "most likely"
             else:
-                ranking = "most likely" if any(r.ranked for r in result.ticks) else "first (the modes are unranked)"
+                ranking = "first (the modes are unranked)"
             lines.append(f"the model's {ranking} path alone: ADE_1 = {top.ade:.3f} m, FDE_1 = {top.fde:.3f} m "
                          f"({top.ade / cv.ade:.2f} x constant velocity's ADE)")
     else:

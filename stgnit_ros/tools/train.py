@@ -172,8 +172,10 @@ def evaluate_loss(model: STGNIT, samples: TrainingSamples, batch_size: int, devi
             if n:
                 pred, logits = model(batch)
                 total += float(best_of_k_ade_loss(pred, batch)) * n
-                lead = torch.full_like(logits[:, 0], guess, dtype=torch.long) if guess is not None else logits.argmax(dim=1)  # [B, N]
-                lead_path = torch.take_along_dim(pred, lead[:, None, None, :, None], dim=1)
+                if guess is not None:
+                    lead_path = pred[:, guess : guess + 1]
+                else:  # the most probable mode of each node
+                    lead_path = torch.take_along_dim(pred, logits.argmax(dim=1)[:, None, None, :, None], dim=1)
                 lead_total += float(best_of_k_ade_loss(lead_path, batch)) * n
                 count += n
     model.train()
@@ -286,7 +288,6 @@ def train(
         if tcfg.lr_schedule != "time":
             sched.step()
         val_ade, val_ade1 = evaluate_loss(model, val_set, 64, tcfg.device, par, tcfg.two_pass)
-        val = val_ade  # the figure the best checkpoint is chosen by
         elapsed = time.time() - t0
         record = {
             "epoch": epoch, "train_loss": float(np.mean(losses)) if losses else None, "train_ce": float(np.mean(ces)) if ces else None,
@@ -302,14 +303,14 @@ def train(
                 print(json.dumps(record), flush=True)
             state = {"config": cfg.to_dict(), "state_dict": model.state_dict(),
                      "meta": {**meta, "epoch": epoch, "val_ade": val_ade, "val_ade1": val_ade1}}
-            if val < best:
+            if val_ade < best:
                 torch.save(state, best_path)
             torch.save(
-                {**state, "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch, "best": min(best, val),
+                {**state, "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch, "best": min(best, val_ade),
                  "elapsed_s": elapsed},
                 last_path,
             )
-        best = min(best, val)
+        best = min(best, val_ade)
         if stop or elapsed > budget_s:
             break
     summary = {"best_val_ade": best, "epochs": epoch + 1, "minutes": (time.time() - t0) / 60.0, **meta}
