@@ -54,3 +54,6 @@ train:
   two_pass: true
   sim_window_stride: 3   # every 3rd simulated window (with --dataset eth_ucy+sim)
   mode: p
+  # Round 4: validate and ship the moving average of the weights (measured: docs/results/diag "Round 4").
+  ema_decay: 0.998
+  augment_scale: 1.0   # option, off: 1.5 measured better on eth, worse on hotel (docs/results/diag "Round 4")

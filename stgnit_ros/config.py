@@ -133,6 +133,9 @@ class TrainConfig:
     device: str = "cpu"
     augment_rotate: bool = True
     augment_flip: bool = True
+    #: > 1: each training scene also scaled by a factor drawn log-uniformly from [1/s, s] (walking
+    #: speeds and the map with them; scenes differ in speed, eth's walkers are the fastest); 1: off.
+    augment_scale: float = 1.0
     augment_gap_prob: float = 0.0  # extra random history gaps (> 0: the scene graphs are rebuilt, not cached)
     #: Obstacle nodes from the model's own first pass (detached), as at inference; False = first pass only.
     two_pass: bool = True
@@ -142,6 +145,9 @@ class TrainConfig:
     mode: str = "p"  # training condition: "p" (pad) or "f" (filtration)
     grad_clip: float = 5.0
     val_every: int = 1
+    #: > 0: validate, keep and ship an exponential moving average of the weights (Polyak
+    #: averaging, updated after every optimiser step with this decay); 0: the raw weights.
+    ema_decay: float = 0.0
 
 
 #: Settings of the first network (checkpoints written before STGN-IT v2 carry none of these keys).

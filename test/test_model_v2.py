@@ -489,9 +489,9 @@ def test_training_second_pass_has_the_obstacle_nodes_of_inference() -> None:
     assert len(preds[0].obstacles) > 0 and len(preds[1].obstacles) == 0
 
 
-@pytest.mark.parametrize("flip", [False, True])
-def test_augmentation_rotates_and_mirrors_the_whole_scene(flip: bool) -> None:
-    """augment_batch on the batch = the scene built from the rotated (mirrored) world coordinates."""
+@pytest.mark.parametrize(("flip", "scale"), [(False, None), (True, None), (True, 1.4), (False, 0.7)])
+def test_augmentation_rotates_and_mirrors_the_whole_scene(flip: bool, scale: float | None) -> None:
+    """augment_batch on the batch = the scene built from the rotated (mirrored, scaled) world coordinates."""
     from stgnit_ros.core.graph import build_scene, scene_origin
     from stgnit_ros.data.samples import augment_batch
 
@@ -501,11 +501,13 @@ def test_augmentation_rotates_and_mirrors_the_whole_scene(flip: bool) -> None:
     angle = 0.7
     origin = scene_origin(hist)
     rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]) @ np.diag([-1.0 if flip else 1.0, 1.0])
+    rot = rot * (scale or 1.0)
 
     def move(p: np.ndarray) -> np.ndarray:
         return (p - origin) @ rot.T + origin
 
-    got = augment_batch(collate([build_scene(hist, predict, obst, fut)]), np.array([angle]), np.array([flip]))
+    scales = None if scale is None else np.array([scale])
+    got = augment_batch(collate([build_scene(hist, predict, obst, fut)]), np.array([angle]), np.array([flip]), scales)
     want = collate([build_scene(move(hist), predict, move(obst), move(fut))])
     for name in ("features", "last_position", "last_velocity", "future"):
         torch.testing.assert_close(getattr(got, name), getattr(want, name), atol=1e-5, rtol=0, msg=name)

@@ -101,3 +101,25 @@ def test_bench_writes_the_rows_it_prints(small_checkpoint, tmp_path, capsys):
     assert all(s["pass2"] > 0 and abs(sum(s.values()) - 1) < 0.05 for s in shares)  # the second pass ran with the map
     printed = capsys.readouterr().out
     assert "| threads | map | n |" in printed and "goal p99 <= 50 ms at 50 pedestrians" in printed
+
+
+def test_weight_average_is_what_is_validated_kept_and_resumed(data_root, tmp_path, small_checkpoint):
+    """train.ema_decay: the moving average of the weights is validated and written to best.pt; the
+    raw weights and the average both go into last.pt, and a resumed run continues the average."""
+    out = tmp_path / "ema"
+    args = ["--test-scene", "hotel", "--out", str(out), "--data-root", str(data_root), "--quiet",
+            "--set", "train.max_steps_per_epoch=3", "--set", "train.threads=1", "--set", "train.ema_decay=0.9999999"]  # fmt: skip
+    train.main([*args, "--init", str(small_checkpoint), "--set", "train.epochs=1"])
+    init = torch.load(small_checkpoint, weights_only=False)["state_dict"]
+    best, last = torch.load(out / "best.pt", weights_only=False), torch.load(out / "last.pt", weights_only=False)
+    moved = [k for k in init if not torch.allclose(last["state_dict"][k], init[k], atol=1e-6)]
+    assert moved  # the raw weights trained
+    # With a decay this close to 1 the average stays at the starting weights, and that is what is kept.
+    assert all(torch.allclose(best["state_dict"][k], init[k], atol=1e-5) for k in init)
+    assert all(torch.equal(best["state_dict"][k], last["ema_state_dict"][k]) for k in init)
+    train.main([*args, "--resume", "--set", "train.epochs=2"])
+    resumed = torch.load(out / "last.pt", weights_only=False)
+    assert resumed["epoch"] == 1
+    assert all(torch.allclose(resumed["ema_state_dict"][k], init[k], atol=1e-5) for k in init)  # not restarted from the raw weights
+    assert any(not torch.equal(resumed["state_dict"][k], last["state_dict"][k]) for k in moved)
+    torch.set_num_threads(1)

@@ -44,7 +44,7 @@ def synthetic_windows(count: int = 24) -> list[Window]:
 
 
 def run_steps(par: Parallel) -> tuple[dict[str, torch.Tensor], list[float]]:
-    """One optimiser step of ``batch_loss`` (two passes, augmentation) per global batch of ``GLOBAL_BATCHES`` windows,
+    """One optimiser step of ``batch_loss`` (two passes, rotation, mirror and scale augmentation) per global batch of ``GLOBAL_BATCHES`` windows,
     this process taking its share; returns the parameters and the global loss of each step."""
     torch.manual_seed(0)
     model = STGNIT(MODEL)
@@ -61,7 +61,7 @@ def run_steps(par: Parallel) -> tuple[dict[str, torch.Tensor], list[float]]:
         chosen = np.arange(start, start + size) % len(samples)
         start += size
         idx = [int(i) for i in par.shard(chosen)]
-        loss, _ = batch_loss(net, samples, idx, "cpu", MODEL.mode_loss_weight, par, rng, two_pass=True)
+        loss, _ = batch_loss(net, samples, idx, "cpu", MODEL.mode_loss_weight, par, rng, two_pass=True, scale_max=1.3)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
@@ -110,3 +110,19 @@ def test_two_gloo_processes_stay_in_step_with_one(tmp_path: Path, monkeypatch) -
     assert moved > 1e-3  # the steps did change the parameters
     for got in ranks:
         np.testing.assert_allclose(got["losses"], single_losses, atol=1e-5, rtol=0)
+
+
+def test_augmentation_switches_are_honoured() -> None:
+    """Rotation and mirror off and no scale: the augmented loss is the plain one; a scale alone changes it."""
+    torch.manual_seed(0)
+    model = STGNIT(MODEL)
+    samples = TrainingSamples(synthetic_windows(8), OrderingConfig(), ObstacleConfig())
+    idx, par = list(range(8)), Parallel()
+
+    def loss(rng: np.random.Generator | None, **switches: float) -> float:
+        return float(batch_loss(model, samples, idx, "cpu", MODEL.mode_loss_weight, par, rng, two_pass=False, **switches)[0])
+
+    plain = loss(None)
+    assert loss(np.random.default_rng(1), rotate=False, flip=False) == plain
+    assert loss(np.random.default_rng(1), rotate=False, flip=False, scale_max=1.5) != plain
+    assert loss(np.random.default_rng(1), rotate=True, flip=False) != plain

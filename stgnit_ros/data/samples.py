@@ -1,8 +1,8 @@
 """Training samples: windows -> cached scene graphs, two-pass batches, augmentation.
 
 Scene graphs are built once per window and cached, and the
-augmentation (a random rotation about the scene origin and a random mirror)
-is applied to the collated batch, vectorised over the scenes
+augmentation (a random rotation about the scene origin, a random mirror and
+optionally a random scale of the whole scene, ``train.augment_scale``) is applied to the collated batch, vectorised over the scenes
 (:func:`augment_batch`). The node order stays that of the unrotated scene: the
 DBSCAN clusters (who sits next to whom) do not change under rotation, only the
 sequence in which the clusters are laid out (by x, then y) would. Optional extra history gaps (``gap_prob``: each
@@ -140,14 +140,17 @@ def two_pass_scenes(model: torch.nn.Module, samples: TrainingSamples, indices: l
     return scenes
 
 
-def augment_batch(batch: GraphBatch, angles: np.ndarray, flips: np.ndarray) -> GraphBatch:
+def augment_batch(batch: GraphBatch, angles: np.ndarray, flips: np.ndarray, scales: np.ndarray | None = None) -> GraphBatch:
     """Rotate scene ``b`` of ``batch`` by ``angles[b]`` (radians) about its origin, after mirroring
-    x when ``flips[b]``: positions, velocities, last position/velocity and future alike."""
+    x when ``flips[b]`` and scaling by ``scales[b]`` (None: 1; walking speeds and the map alike):
+    positions, velocities, last position/velocity and future alike. ``angles, flips, scales [B]``."""
     c = torch.as_tensor(np.cos(angles), dtype=batch.features.dtype)
     s = torch.as_tensor(np.sin(angles), dtype=batch.features.dtype)
     sign = torch.as_tensor(np.where(flips, -1.0, 1.0), dtype=batch.features.dtype)
-    # Per scene 2x2 matrix R @ diag(sign, 1): [B, 2, 2]
+    # Per scene 2x2 matrix scale * R @ diag(sign, 1): [B, 2, 2]
     rot = torch.stack([torch.stack([c * sign, -s], dim=-1), torch.stack([s * sign, c], dim=-1)], dim=-2)
+    if scales is not None:
+        rot = rot * torch.as_tensor(scales, dtype=batch.features.dtype)[:, None, None]
 
     def apply(v: torch.Tensor) -> torch.Tensor:
         """``v [B, ..., 2]`` -> rotated."""

@@ -24,6 +24,7 @@ checkpoint's ``meta["init"]``.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import time
@@ -131,19 +132,23 @@ def batch_loss(
     model: torch.nn.Module, samples: TrainingSamples, indices: list[int], device: str, mode_weight: float,
     par: Parallel, rng: np.random.Generator | None, two_pass: bool, expected_weight: float = 0.0,
     expected_detach: bool = False, guess_mode: int | None = None, guess_weight: float = 1.0,
+    rotate: bool = True, flip: bool = True, scale_max: float = 1.0,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of this rank's ``indices`` of one global batch, normalised by the global count of scored
     pedestrians (so the gradients averaged by DDP equal one process's on the whole batch).
 
     ``rng``: draws the augmentation of the whole global batch (same on every rank); None = no augmentation.
+    ``rotate``, ``flip``: which of the two to draw; ``scale_max`` > 1: each scene also scaled by a factor
+    drawn log-uniformly from ``[1 / scale_max, scale_max]``.
     """
     net = model.module if isinstance(model, DDP) else model
     scenes = two_pass_scenes(net, samples, indices, device) if two_pass else [samples[i] for i in indices]
     batch = collate(scenes)
     if rng is not None:
         n_global = round(par.sum([float(len(indices))])[0])  # shares differ by one when the batch does not divide evenly
-        angles, flips = rng.uniform(0, 2 * np.pi, n_global), rng.random(n_global) < 0.5
-        batch = augment_batch(batch, par.shard(angles), par.shard(flips))
+        angles, flips = rng.uniform(0, 2 * np.pi, n_global) * rotate, (rng.random(n_global) < 0.5) & flip
+        scales = np.exp(rng.uniform(-np.log(scale_max), np.log(scale_max), n_global)) if scale_max > 1 else None
+        batch = augment_batch(batch, par.shard(angles), par.shard(flips), None if scales is None else par.shard(scales))
     batch = batch.to(device)
     count = par.sum([float(batch.future_mask.sum())])[0]
     pred, logits = model(batch)
@@ -213,6 +218,8 @@ def train(
     val_set = TrainingSamples(val_w, cfg.ordering, cfg.obstacles)
     model = STGNIT(cfg.model).to(tcfg.device)
     net = DDP(model, find_unused_parameters=True) if par.world > 1 else model
+    # The weights validated and kept: the model's own, or their moving average (train.ema_decay).
+    shipped = copy.deepcopy(model) if tcfg.ema_decay > 0 else model
     opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
     # Cosine decay over the planned epochs (to lr_min_ratio * lr).
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(tcfg.epochs, 1), eta_min=tcfg.lr * tcfg.lr_min_ratio)
@@ -224,6 +231,7 @@ def train(
         opt.load_state_dict(ckpt["optimizer"])
         sched.load_state_dict(ckpt["scheduler"])
         start_epoch, best, elapsed_before = ckpt["epoch"] + 1, ckpt["best"], ckpt["elapsed_s"]
+        shipped.load_state_dict(ckpt.get("ema_state_dict", ckpt["state_dict"]))
         init_record = ckpt.get("meta", {}).get("init")
     else:
         init_record = None
@@ -231,6 +239,7 @@ def train(
             # Weights only; the architecture must match (strict load). The record says where they came from.
             src = torch.load(init, weights_only=False)
             model.load_state_dict(src["state_dict"])
+            shipped.load_state_dict(src["state_dict"])
             init_record = {"path": str(init), "meta": src.get("meta", {})}
         if log_path.exists() and lead:
             log_path.unlink()
@@ -244,7 +253,7 @@ def train(
         "init": init_record,
     }
     rng = np.random.default_rng(tcfg.seed + start_epoch)
-    augment = tcfg.augment_rotate or tcfg.augment_flip
+    augment = tcfg.augment_rotate or tcfg.augment_flip or tcfg.augment_scale > 1
     t0 = time.time() - elapsed_before
     budget_s = tcfg.max_minutes * 60.0
     epoch = start_epoch
@@ -269,11 +278,16 @@ def train(
             loss, parts = batch_loss(net, train_set, idx, tcfg.device, cfg.model.mode_loss_weight if cfg.model.mode_head else 0.0,
                                      par, rng if augment else None, tcfg.two_pass,
                                      cfg.model.expected_ade_weight if cfg.model.mode_head else 0.0, cfg.model.expected_ade_detach,
-                                     cfg.model.guess_mode, cfg.model.guess_loss_weight)
+                                     cfg.model.guess_mode, cfg.model.guess_loss_weight,
+                                     tcfg.augment_rotate, tcfg.augment_flip, tcfg.augment_scale)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg.grad_clip)
             opt.step()
+            if shipped is not model:
+                with torch.no_grad():
+                    for avg, p in zip(shipped.parameters(), model.parameters()):
+                        avg.lerp_(p, 1.0 - tcfg.ema_decay)
             losses.append(parts["ade"])
             ces.append(parts["ce"])
             if "guess_ade" in parts:
@@ -287,7 +301,7 @@ def train(
         train_s = time.perf_counter() - t_epoch
         if tcfg.lr_schedule != "time":
             sched.step()
-        val_ade, val_ade1 = evaluate_loss(model, val_set, 64, tcfg.device, par, tcfg.two_pass)
+        val_ade, val_ade1 = evaluate_loss(shipped, val_set, 64, tcfg.device, par, tcfg.two_pass)
         elapsed = time.time() - t0
         record = {
             "epoch": epoch, "train_loss": float(np.mean(losses)) if losses else None, "train_ce": float(np.mean(ces)) if ces else None,
@@ -301,13 +315,14 @@ def train(
                 fh.write(json.dumps(record) + "\n")
             if progress:
                 print(json.dumps(record), flush=True)
-            state = {"config": cfg.to_dict(), "state_dict": model.state_dict(),
+            state = {"config": cfg.to_dict(), "state_dict": shipped.state_dict(),
                      "meta": {**meta, "epoch": epoch, "val_ade": val_ade, "val_ade1": val_ade1}}
             if val_ade < best:
                 torch.save(state, best_path)
+            averaged = {} if shipped is model else {"state_dict": model.state_dict(), "ema_state_dict": shipped.state_dict()}
             torch.save(
-                {**state, "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch, "best": min(best, val_ade),
-                 "elapsed_s": elapsed},
+                {**state, **averaged, "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch,
+                 "best": min(best, val_ade), "elapsed_s": elapsed},
                 last_path,
             )
         best = min(best, val_ade)
