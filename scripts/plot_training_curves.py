@@ -4,9 +4,10 @@ Usage: .venv/bin/python scripts/plot_training_curves.py [OUT.png]   (default doc
 
 Round 1 (ETH/UCY + simulated scenes) from ``docs/results/v2_stage1_logs/``, round 2 (warm start,
 ETH/UCY alone) from ``docs/results/v2_stage2_logs/``, round 3 (the single guess) from
+``docs/results/v2_stage3_logs/``, round 4 (the moving average of the weights) from
 ``stgnit_ros/weights/*.log.jsonl``, drawn end to end on one time axis. Round 1 validates on other
-windows (its include simulated ones), so the curve jumps at its end (dotted line); rounds 2 and 3
-validate on the same windows.
+windows (its include simulated ones), so the curve jumps at its end (dotted line); rounds 2-4
+validate on the same windows (round 4 the averaged weights).
 """
 
 from __future__ import annotations
@@ -22,8 +23,9 @@ import matplotlib.pyplot as plt
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ("eth", "hotel", "univ", "zara1", "zara2", "wo_code_hotel", "wo_clu_hotel", "wo_code_univ", "wo_clu_univ")
-ROUNDS = ("docs/results/v2_stage1_logs", "docs/results/v2_stage2_logs", "stgnit_ros/weights")
-STYLES = ("--", "-", "-")
+ROUNDS = ("docs/results/v2_stage1_logs", "docs/results/v2_stage2_logs", "docs/results/v2_stage3_logs", "stgnit_ros/weights")
+STYLES = ("--", "-", "-", "-")
+WIDTHS = (1.2, 1.2, 1.8, 2.6)
 
 
 def _log(path: Path) -> list[dict]:
@@ -42,7 +44,7 @@ def main() -> None:
         for k, (path, style) in enumerate(zip(paths, STYLES)):
             log = _log(path)
             (line,) = ax.plot([offset + r["elapsed_s"] / 60.0 for r in log], [r["val_ade"] for r in log], style,
-                              color=colour, alpha=0.6 if k == 0 else 1.0, lw=2.2 if k == 2 else 1.2,
+                              color=colour, alpha=0.6 if k == 0 else 1.0, lw=WIDTHS[k],
                               label=name if k == 1 else None)
             colour = line.get_color()
             offset += log[-1]["elapsed_s"] / 60.0
@@ -51,7 +53,7 @@ def main() -> None:
     for ax, title in zip(axes, ("leave-one-scene-out models", "ablations (hotel, univ)")):
         ax.set_xlabel("minutes trained (one CPU thread)")
         ax.set_ylabel("validation minADE_3 (m)")
-        ax.set_title(title + ": dashed round 1, thin round 2, thick round 3", fontsize=9)
+        ax.set_title(title + ": dashed round 1, then rounds 2-4 thicker and thicker", fontsize=9)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     fig.tight_layout()
