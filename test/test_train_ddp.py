@@ -44,8 +44,8 @@ def synthetic_windows(count: int = 24) -> list[Window]:
 
 
 def run_steps(par: Parallel) -> tuple[dict[str, torch.Tensor], list[float]]:
-    """One optimiser step of ``batch_loss`` (two passes, rotation, mirror and scale augmentation) per global batch of ``GLOBAL_BATCHES`` windows,
-    this process taking its share; returns the parameters and the global loss of each step."""
+    """One optimiser step of ``batch_loss`` (two passes, rotation, mirror and scale augmentation) per global batch of
+    ``GLOBAL_BATCHES`` windows, this process taking its share; returns the parameters and the global loss of each step."""
     torch.manual_seed(0)
     model = STGNIT(MODEL)
     net = DDP(model, find_unused_parameters=True) if par.world > 1 else model
