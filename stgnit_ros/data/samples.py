@@ -2,7 +2,8 @@
 
 Scene graphs are built once per window and cached, and the
 augmentation (a random rotation about the scene origin, a random mirror and
-optionally a random scale of the whole scene, ``train.augment_scale``) is applied to the collated batch, vectorised over the scenes
+optionally a random scale of the whole scene, ``train.augment_scale``) is
+applied to the collated batch, vectorised over the scenes
 (:func:`augment_batch`). The node order stays that of the unrotated scene: the
 DBSCAN clusters (who sits next to whom) do not change under rotation, only the
 sequence in which the clusters are laid out (by x, then y) would. Optional extra history gaps (``gap_prob``: each

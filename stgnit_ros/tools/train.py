@@ -12,9 +12,11 @@ scored pedestrians, so the processes stay in step with one process on the same
 global batch (``--nnodes`` for several machines works the same way).
 
 Writes ``OUT/best.pt`` (lowest validation minADE_3), ``OUT/last.pt`` (for
-``--resume``) and ``OUT/log.jsonl`` (one line per epoch: losses, time).
+``--resume``) and ``OUT/log.jsonl`` (one line per epoch: losses, time). With
+``train.ema_decay`` > 0 the moving average of the weights is what is validated and
+written to ``best.pt``; ``last.pt`` holds the weights and their average.
 
-``--resume`` continues a run (weights, optimiser, schedule, best validation loss, minutes).
+``--resume`` continues a run (weights, their average, optimiser, schedule, best validation loss, minutes).
 ``--init CKPT`` warm-starts a new run from another run's weights only (a fresh optimiser,
 learning-rate schedule, budget and best-so-far), e.g. to fine-tune on a different data mix,
 where the old run's best validation loss would not be comparable; it is recorded in the
