@@ -149,8 +149,8 @@ def batch_loss(
     if rng is not None:
         n_global = round(par.sum([float(len(indices))])[0])  # shares differ by one when the batch does not divide evenly
         angles, flips = rng.uniform(0, 2 * np.pi, n_global) * rotate, (rng.random(n_global) < 0.5) & flip
-        scales = np.exp(rng.uniform(-np.log(scale_max), np.log(scale_max), n_global)) if scale_max > 1 else None
-        batch = augment_batch(batch, par.shard(angles), par.shard(flips), None if scales is None else par.shard(scales))
+        scales = par.shard(np.exp(rng.uniform(-np.log(scale_max), np.log(scale_max), n_global))) if scale_max > 1 else None
+        batch = augment_batch(batch, par.shard(angles), par.shard(flips), scales)
     batch = batch.to(device)
     count = par.sum([float(batch.future_mask.sum())])[0]
     pred, logits = model(batch)
@@ -220,20 +220,19 @@ def train(
     val_set = TrainingSamples(val_w, cfg.ordering, cfg.obstacles)
     model = STGNIT(cfg.model).to(tcfg.device)
     net = DDP(model, find_unused_parameters=True) if par.world > 1 else model
-    # The weights validated and kept: the model's own, or their moving average (train.ema_decay).
-    shipped = copy.deepcopy(model) if tcfg.ema_decay > 0 else model
     opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
     # Cosine decay over the planned epochs (to lr_min_ratio * lr).
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(tcfg.epochs, 1), eta_min=tcfg.lr * tcfg.lr_min_ratio)
     start_epoch, best, elapsed_before = 0, float("inf"), 0.0
     last_path, best_path, log_path = out_dir / "last.pt", out_dir / "best.pt", out_dir / "log.jsonl"
+    averaged_state = None
     if resume and last_path.exists():
         ckpt = torch.load(last_path, weights_only=False)
         model.load_state_dict(ckpt["state_dict"])
         opt.load_state_dict(ckpt["optimizer"])
         sched.load_state_dict(ckpt["scheduler"])
         start_epoch, best, elapsed_before = ckpt["epoch"] + 1, ckpt["best"], ckpt["elapsed_s"]
-        shipped.load_state_dict(ckpt.get("ema_state_dict", ckpt["state_dict"]))
+        averaged_state = ckpt.get("ema_state_dict")
         init_record = ckpt.get("meta", {}).get("init")
     else:
         init_record = None
@@ -241,10 +240,14 @@ def train(
             # Weights only; the architecture must match (strict load). The record says where they came from.
             src = torch.load(init, weights_only=False)
             model.load_state_dict(src["state_dict"])
-            shipped.load_state_dict(src["state_dict"])
             init_record = {"path": str(init), "meta": src.get("meta", {})}
         if log_path.exists() and lead:
             log_path.unlink()
+    # The weights validated and kept: the model's own, or their moving average (train.ema_decay),
+    # starting from the loaded weights (or a resumed run's average).
+    shipped = copy.deepcopy(model) if tcfg.ema_decay > 0 else model
+    if averaged_state is not None and shipped is not model:
+        shipped.load_state_dict(averaged_state)
     meta = {
         "dataset": dataset,
         "test_scene": test_scene or "all",
