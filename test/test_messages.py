@@ -217,6 +217,35 @@ def test_predicted_paths_message() -> None:
             np.testing.assert_array_equal(back[(k, i)], result.paths[k, :, p])
 
 
+def test_fast_builders_equal_the_generated_constructors() -> None:
+    """``ground_points`` / ``marker_copy`` (built from slots) equal ``Point(x=, y=)`` / ``copy.copy`` and serialize
+    to the same bytes; a whole ``predicted_paths`` array serializes as one built with the constructors."""
+    import copy
+
+    from geometry_msgs.msg import Point
+
+    from stgnit_ros.ros import messages
+
+    assert messages._FAST_MESSAGES  # the rosidl slot layout is what the fast builders expect
+    xy = [[0.5, -1.25], [1e-9, 3.0], [-7.0, 0.0]]
+    fast, plain = messages.ground_points(xy), [Point(x=x, y=y) for x, y in xy]
+    assert fast == plain and all(serialize_message(a) == serialize_message(b) for a, b in zip(fast, plain))
+    template = Marker(ns="stgnit/mode0", id=3, type=Marker.LINE_STRIP, points=plain)
+    template.scale.x = 0.06
+    dup = messages.marker_copy(template)
+    assert dup == copy.copy(template) and dup is not template and dup.header is template.header
+    dup.id = 4
+    assert template.id == 3
+    result = tick_result(fallback=[(21, "cv", CV_PATH, 0.0), (22, "stationary", STILL_PATH, 0.5)])
+    msg = predicted_paths_message(result, 1_000_000_000)
+    try:
+        messages._FAST_MESSAGES = False
+        slow = predicted_paths_message(result, 1_000_000_000)
+    finally:
+        messages._FAST_MESSAGES = True
+    assert msg == slow and serialize_message(msg) == serialize_message(slow)
+
+
 def test_marker_colour_follows_the_mode_probability() -> None:
     uniform = predicted_paths_message(tick_result(), 1_000_000_000)
     alphas = {m.color.a for m in uniform.markers if m.action == Marker.ADD}

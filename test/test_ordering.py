@@ -43,3 +43,25 @@ def test_non_finite_input_is_refused():
     pos = np.array([[0.0, 0.0], [np.nan, 1.0]])
     with pytest.raises(ValueError, match="finite"):
         dbscan_order(pos, np.zeros_like(pos))
+
+
+def test_labels_are_scikit_learns_dbscan_with_one_sample():
+    """The connected-component labels equal scikit-learn's DBSCAN(min_samples=1), numbering included:
+    random crowds of 1-150 nodes (positions and velocities, fd 0 and 1), a 300-node chain
+    (the longest propagation), isolated nodes and an empty scene."""
+    from sklearn.cluster import DBSCAN
+
+    rng = np.random.default_rng(7)
+    cases = []
+    for _ in range(300):
+        n = int(rng.integers(1, 150))
+        cases.append((rng.uniform(0, rng.uniform(1, 25), (n, 2)), rng.normal(0, 0.6, (n, 2))))
+    chain = np.stack([np.arange(300) * 0.9, np.zeros(300)], axis=1)[rng.permutation(300)]
+    cases += [(chain, np.zeros_like(chain)), (np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]), np.zeros((3, 2)))]
+    for pos, vel in cases:
+        for fd in (0.0, 1.0):
+            config = OrderingConfig(ad=1.0, fd=fd)
+            want = DBSCAN(eps=config.ad, min_samples=1).fit_predict(np.concatenate([pos, fd * vel], axis=1))
+            np.testing.assert_array_equal(cluster_labels(pos, vel, config), want)
+    assert cluster_labels(chain, np.zeros_like(chain), OrderingConfig(ad=1.0)).max() == 0  # one cluster
+    assert cluster_labels(np.zeros((0, 2)), np.zeros((0, 2)), OrderingConfig()).shape == (0,)

@@ -86,3 +86,58 @@ def test_the_predictor_stops_the_second_pass_and_keeps_the_first():
     np.testing.assert_array_equal(again.paths, pr.paths)
     np.testing.assert_array_equal(again.probabilities, pr.probabilities)
     assert stopped(raw, scene.history, None) is raw
+
+
+def _sample_every_segment(paths: np.ndarray, start: np.ndarray, grid: OccupancyMap) -> np.ndarray:
+    """Reference: ``[K, T, N]`` which segments hold an occupied sample, every segment sampled as the stop layer samples."""
+    from stgnit_ros.core.stopping import MAX_SAMPLES, SAMPLES_PER_CELL
+
+    k, _, n, _ = paths.shape
+    prev = np.concatenate([np.broadcast_to(start[None, None], (k, 1, n, 2)), paths[:, :-1]], axis=1)
+    seg = np.linalg.norm(paths - prev, axis=-1)
+    samples = int(np.clip(np.ceil(np.nanmax(seg) * SAMPLES_PER_CELL / grid.resolution), 1, MAX_SAMPLES))
+    frac = (np.arange(samples) + 1.0) / samples
+    along = prev[..., None, :] + (paths - prev)[..., None, :] * frac[:, None]
+    return grid.contains_occupied(along).any(axis=-1) & np.isfinite(seg)
+
+
+def test_skipping_segments_clear_of_obstacles_changes_nothing():
+    """Only segments whose bounding box holds an occupied cell are sampled: on random maps (fine and,
+    above 4M cells, pooled blocks) with paths inside, across the edge of and outside the grid, and NaN
+    tracks, the stopped paths equal those of a stop layer that samples every segment."""
+    rng = np.random.default_rng(3)
+    for shape, res in [((200, 300), 0.1), ((64, 64), 0.25), ((2100, 2050), 0.05)]:
+        occ = rng.random(shape) < 0.002
+        occ[shape[0] // 2, : shape[1] // 2] = True  # a wall
+        grid = OccupancyMap(occ, res, np.array([-3.0, -2.0]))
+        span = np.array([shape[1], shape[0]]) * res
+        k, n = 3, 40
+        start = np.array([-3.0, -2.0]) + rng.uniform(-0.1, 1.1, (n, 2)) * span
+        steps = rng.normal(0, 0.5, (k, 12, n, 2)) + rng.normal(0, 0.8, (1, 1, n, 2))
+        paths = start[None, None] + np.cumsum(steps, axis=1)
+        paths[:, :, 0] = np.nan
+        start[0] = np.nan
+        out, stopped_count = stop_at_obstacles(paths, start, grid)
+        blocked = _sample_every_segment(paths, start, grid)
+        hit = np.cumsum(blocked, axis=1) > 0
+        assert stopped_count == int(hit.any(axis=1).sum()) > 0
+        first = np.where(hit.any(axis=1), hit.argmax(axis=1), 12)  # [K, N]
+        expected = paths.copy()
+        for m, i in zip(*np.nonzero(first < 12)):
+            expected[m, first[m, i] :, i] = paths[m, first[m, i] - 1, i] if first[m, i] > 0 else start[i]
+        np.testing.assert_array_equal(out, expected)
+
+
+def test_occupied_box_lookup_matches_the_cells():
+    """``any_occupied_between`` against a brute-force scan of the cells (exact with single-cell blocks)."""
+    rng = np.random.default_rng(5)
+    grid = OccupancyMap(rng.random((50, 70)) < 0.01, 0.2, np.array([1.0, -4.0]))
+    lo = np.array([1.0, -4.0]) + rng.uniform(-2, 15, (500, 2))
+    hi = lo + rng.uniform(0, 3, (500, 2))
+    got = grid.any_occupied_between(lo, hi)
+    rows, cols = np.nonzero(grid.occupied)
+    for (x0, y0), (x1, y1), g in zip(lo, hi, got):
+        c0, c1 = np.floor((np.array([x0, x1]) - 1.0) / 0.2)
+        r0, r1 = np.floor((np.array([y0, y1]) + 4.0) / 0.2)
+        assert g == bool(((cols >= c0) & (cols <= c1) & (rows >= r0) & (rows <= r1)).any())
+    assert grid.any_occupied_between(np.array([[np.nan, 0.0]]), np.array([[1.0, 1.0]]))[0]  # non-finite: sampled

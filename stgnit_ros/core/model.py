@@ -149,6 +149,14 @@ class CompensationGRU(nn.Module):
         return self.fill(h_all), (h_all[:, -1] if need_hidden else None)
 
 
+def take_rows(t: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``t[index]`` for ``t [R, ...]`` and ``index [P]`` long -> ``[P, ...]``: the same values, gathered
+    with ``index_select`` on the flattened rows (4-8x faster on CPU than ``t[index]`` or advanced indexing
+    over a middle axis, for the few-thousand-row gathers of a tick and of training)."""
+    flat = t.flatten(1) if t.dim() > 1 else t
+    return flat.index_select(0, index).reshape(index.shape[0], *t.shape[1:])
+
+
 def _row_softmax_weights(score: torch.Tensor, row: torch.Tensor, rows: int) -> torch.Tensor:
     """Softmax weights ``[P, ...]`` of the edges' ``score [P, ...]`` over the edges of each
     receiving row (``row [P]`` in ``[0, rows)``), with a self loop of logit 0 in every row.
@@ -159,9 +167,9 @@ def _row_softmax_weights(score: torch.Tensor, row: torch.Tensor, rows: int) -> t
     with torch.no_grad():
         top = score.new_zeros((rows, *tail))  # the self loop's 0 takes part in the maximum
         top.scatter_reduce_(0, row.reshape(-1, *([1] * len(tail))).expand_as(score), score, reduce="amax", include_self=True)
-    w = torch.exp(score - top[row])
+    w = torch.exp(score - take_rows(top, row))
     denom = torch.exp(-top).index_add(0, row, w)
-    return w / denom[row]
+    return w / take_rows(denom, row)
 
 
 class ChannelledSTGCN(nn.Module):
@@ -199,7 +207,7 @@ class ChannelledSTGCN(nn.Module):
         row = pairs[:, 0] * n + pairs[:, 1]  # receiving node (b, i), flat
         col = pairs[:, 0] * n + pairs[:, 2]  # sending node (b, j), flat
         a = _row_softmax_weights(edges, row, b * n)  # [P, T, C]
-        sent = self.nb_w(x).permute(0, 2, 1, 3).reshape(b * n, t_len, c)[col]
+        sent = take_rows(self.nb_w(x).permute(0, 2, 1, 3).reshape(b * n, t_len, c), col)
         if self.edge_w is not None:
             sent = sent + self.edge_w(edges)
         msg = x.new_zeros(b * n, t_len, c).index_add(0, row, a * sent)
@@ -276,10 +284,10 @@ class STGCN(nn.Module):
         col = pairs[:, 0] * n + pairs[:, 2]  # sending node (b, j), flat
         top = x.new_zeros(b * n, t_len)  # the self loop's score 0 takes part in the maximum
         top.scatter_reduce_(0, row[:, None].expand(-1, t_len), score, reduce="amax", include_self=True)
-        w = torch.exp(score - top[row])  # [P, T]
+        w = torch.exp(score - take_rows(top, row))  # [P, T]
         denom = torch.exp(-top).index_add_(0, row, w)  # self loop + neighbours, [B * N, T]
         sent = self.nb_w(x).permute(0, 2, 1, 3).reshape(b * n, t_len, c)
-        msg = x.new_zeros(b * n, t_len, c).index_add_(0, row, (w / denom[row]).unsqueeze(-1) * sent[col])
+        msg = x.new_zeros(b * n, t_len, c).index_add_(0, row, (w / take_rows(denom, row)).unsqueeze(-1) * take_rows(sent, col))
         return msg.reshape(b, n, t_len, c).permute(0, 2, 1, 3)
 
 
@@ -372,11 +380,13 @@ class STGNIT(nn.Module):
         Each pair on its own (its two nodes only), so edges can be computed in
         any grouping and reused.
         """
-        bi, ii, jj = pairs[:, 0], pairs[:, 1], pairs[:, 2]
-        eo = ObservationCodes.edges(codes[bi, :, ii], codes[bi, :, jj])  # [P, T, 4]
+        n = features.shape[2]
+        src, dst = pairs[:, 0] * n + pairs[:, 1], pairs[:, 0] * n + pairs[:, 2]  # flat node rows of i and j
+        feat_rows, code_rows = _node_rows(features), _node_rows(codes)  # [B * N, T, 4]
+        eo = ObservationCodes.edges(take_rows(code_rows, src), take_rows(code_rows, dst))  # [P, T, 4]
         use_codes = self.config.use_codes
         # Without codes the edge features are not masked either: a gap is a plain zero pad.
-        e = edge_features(features[bi, :, ii], features[bi, :, jj], eo if use_codes else torch.ones_like(eo))
+        e = edge_features(take_rows(feat_rows, src), take_rows(feat_rows, dst), eo if use_codes else torch.ones_like(eo))
         edge_emb = self.phi_ee(e) * self.phi_eoe(eo) if use_codes else self.phi_ee(e)
         edge_obs = eo[..., 0] if use_codes else torch.ones_like(eo[..., 0])
         edges, _ = self.GRU_af(edge_emb, edge_obs, need_hidden=False)

@@ -10,7 +10,7 @@ nearest first, capped at ``max_nodes``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -37,6 +37,7 @@ class OccupancyMap:
     origin: np.ndarray
     frame_id: str = ""
     values: np.ndarray | None = None
+    _table: tuple[np.ndarray, int] | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.occupied = np.asarray(self.occupied, dtype=bool)
@@ -71,6 +72,41 @@ class OccupancyMap:
         """``[M, 2]`` world centres of the occupied cells."""
         rows, cols = np.nonzero(self.occupied)
         return self.origin + (np.stack([cols, rows], axis=1) + 0.5) * self.resolution
+
+    def occupied_table(self) -> tuple[np.ndarray, int]:
+        """``(table [Hb + 1, Wb + 1] int32, b)``: the summed-area table of occupied cells pooled in
+        ``b x b`` blocks (``table[r, c]`` = occupied cells in block rows ``< r`` and columns ``< c``);
+        ``b`` is 1 (single cells) unless the grid has more than 4M cells, so the table stays under
+        16 MB. Made once per grid (the first call; :class:`ObstacleNodes` makes it when a map is prepared)."""
+        if self._table is None:
+            h, w = self.occupied.shape
+            b = max(1, int(np.ceil(np.sqrt(h * w / 4e6))))
+            hb, wb = -(-h // b), -(-w // b)
+            blocks = np.zeros((hb * b, wb * b), dtype=bool)
+            blocks[:h, :w] = self.occupied
+            counts = blocks.reshape(hb, b, wb, b).sum(axis=(1, 3), dtype=np.int32)
+            table = np.zeros((hb + 1, wb + 1), dtype=np.int32)
+            np.cumsum(np.cumsum(counts, axis=0, dtype=np.int32), axis=1, dtype=np.int32, out=table[1:, 1:])
+            self._table = (table, b)
+        return self._table
+
+    def any_occupied_between(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """``[...]`` bool: whether any occupied cell lies in the cell range spanned by the world
+        boxes ``[lo, hi]`` (``[..., 2]`` corners, x and y). Conservative: a True box may hold an
+        occupied cell only in a block it touches (``b > 1``); a False box holds none, so no point
+        in it is occupied (:meth:`contains_occupied`). Non-finite boxes are True."""
+        table, b = self.occupied_table()
+        hb, wb = table.shape[0] - 1, table.shape[1] - 1
+        lo_c = np.floor((np.asarray(lo, dtype=np.float64) - self.origin) / (self.resolution * b))
+        hi_c = np.floor((np.asarray(hi, dtype=np.float64) - self.origin) / (self.resolution * b))
+        finite = np.isfinite(lo_c).all(axis=-1) & np.isfinite(hi_c).all(axis=-1)
+        lo_c = np.where(finite[..., None], lo_c, 0.0)
+        hi_c = np.where(finite[..., None], hi_c, 0.0)
+        outside = (hi_c[..., 0] < 0) | (hi_c[..., 1] < 0) | (lo_c[..., 0] >= wb) | (lo_c[..., 1] >= hb)
+        c0, r0 = (np.clip(lo_c[..., k], 0, (wb, hb)[k] - 1).astype(np.int64) for k in range(2))
+        c1, r1 = (np.clip(hi_c[..., k], 0, (wb, hb)[k] - 1).astype(np.int64) for k in range(2))
+        count = table[r1 + 1, c1 + 1] - table[r0, c1 + 1] - table[r1 + 1, c0] + table[r0, c0]
+        return ~finite | (~outside & (count > 0))
 
     def contains_occupied(self, points: np.ndarray) -> np.ndarray:
         """``[...]`` bool: which world points ``[..., 2]`` fall inside occupied cells."""
@@ -116,6 +152,7 @@ class ObstacleNodes:
         self.config = config or ObstacleConfig()
         self.grid = grid
         self.points = pooled_obstacle_points(grid, self.config.cell_size)
+        grid.occupied_table()  # for the stop layer (core/stopping.py), made here with the pooling, not in a tick
         self.transform = transform
 
     def select(self, path_points: np.ndarray) -> np.ndarray:

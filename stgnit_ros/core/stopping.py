@@ -7,7 +7,10 @@ segment (from the previous point) touches an occupied cell, and every later
 step, are replaced by the last point before it: the person is predicted to
 stop in front of the obstacle. Segments are sampled at a quarter of the grid
 resolution, so a path cannot jump a thin wall between two 0.4 s steps.
-Vectorised over modes, steps, tracks and samples.
+Only segments whose bounding box holds an occupied cell are sampled (the grid's
+summed-area table, ``OccupancyMap.any_occupied_between``): the others cannot
+touch one, so the result is the same as sampling every segment. Vectorised over
+modes, steps, tracks and samples.
 """
 
 from __future__ import annotations
@@ -49,13 +52,15 @@ def stop_at_obstacles(paths: np.ndarray, start: np.ndarray, grid: OccupancyMap, 
     samples = int(np.clip(np.ceil(longest * SAMPLES_PER_CELL / grid.resolution), 1, MAX_SAMPLES))
     frac = (np.arange(samples) + 1.0) / samples  # [S], the segment's end included
     blocked = np.zeros((k, t_len, n), dtype=bool)
-    chunk = max(1, _CHUNK_POINTS // max(k * t_len * samples, 1))
-    for lo in range(0, n, chunk):
-        hi = min(n, lo + chunk)
-        a, b = prev[:, :, lo:hi], pts[:, :, lo:hi]
-        along = a[..., None, :] + (b - a)[..., None, :] * frac[:, None]  # [K, T, n, S, 2]
-        blocked[:, :, lo:hi] = grid.contains_occupied(along).any(axis=-1)
-    blocked &= finite
+    near = finite & grid.any_occupied_between(np.minimum(prev, pts), np.maximum(prev, pts))  # [K, T, N]
+    a_all, b_all = prev[near], pts[near]  # [C, 2] the segments that may touch an occupied cell
+    hits = np.zeros(len(a_all), dtype=bool)
+    chunk = max(1, _CHUNK_POINTS // samples)
+    for lo in range(0, len(a_all), chunk):
+        a, b = a_all[lo : lo + chunk], b_all[lo : lo + chunk]
+        along = a[:, None, :] + (b - a)[:, None, :] * frac[:, None]  # [c, S, 2]
+        hits[lo : lo + chunk] = grid.contains_occupied(along).any(axis=-1)
+    blocked[near] = hits
     hit = np.cumsum(blocked, axis=1) > 0  # [K, T, N]: this step or an earlier one crossed an obstacle
     if not hit.any():
         return paths, 0

@@ -176,7 +176,7 @@ def track_markers_message(ids: np.ndarray, positions: np.ndarray, frame_id: str,
     upright = Quaternion(w=1.0)
     markers = []
     for track_id, (x, y) in zip(np.asarray(ids).tolist(), np.asarray(positions, dtype=np.float64).reshape(-1, 2).tolist()):
-        m = copy.copy(template)
+        m = marker_copy(template)
         m.id = int(track_id)
         m.pose = Pose(position=Point(x=x, y=y, z=0.85), orientation=upright)
         markers.append(m)
@@ -261,6 +261,41 @@ def probability_colour(prob: np.ndarray) -> np.ndarray:
     return np.concatenate([rgb, ALPHA_MIN + (1 - ALPHA_MIN) * p], axis=-1)
 
 
+#: Whether the generated message classes have the slot layout the fast builders below rely on
+#: (rosidl_generator_py: one ``_<field>`` slot per field and ``_check_fields``); else the plain constructors are used.
+_FAST_MESSAGES = {"_x", "_y", "_z", "_check_fields"} <= set(Point.__slots__) and "_check_fields" in Marker.__slots__
+_CHECK_FIELDS = Point()._check_fields  # what the generated constructors set (ROS_PYTHON_CHECK_FIELDS)
+
+
+def ground_points(xy: list[list[float]]) -> list[Point]:
+    """``Point``s at ``z = 0`` of ``[[x, y], ...]`` (Python floats), equal to ``Point(x=x, y=y)``.
+
+    Built from their slots: a tick publishes K x P x 12 of them, and the generated constructor
+    (keyword parsing, three property setters) was a fifth of the messages' time.
+    """
+    if not _FAST_MESSAGES:
+        return [Point(x=x, y=y) for x, y in xy]
+    new, out = Point.__new__, []
+    for x, y in xy:
+        p = new(Point)
+        p._x, p._y, p._z, p._check_fields = x, y, 0.0, _CHECK_FIELDS
+        out.append(p)
+    return out
+
+
+_MARKER_SLOTS = tuple(Marker.__slots__)
+
+
+def marker_copy(marker: Marker) -> Marker:
+    """A shallow copy of ``marker`` (its sub-messages shared), as ``copy.copy`` makes it, in a third of the time."""
+    if not _FAST_MESSAGES:
+        return copy.copy(marker)
+    out = Marker.__new__(Marker)
+    for slot in _MARKER_SLOTS:
+        setattr(out, slot, getattr(marker, slot))
+    return out
+
+
 def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray:
     """The model's paths and the fallbacks of one tick, as RViz markers.
 
@@ -289,7 +324,7 @@ def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray
     def deletes(ns: str, track_ids: list[int]) -> None:
         gone = Marker(header=header, ns=ns, id=0, action=DELETE)
         for track_id in track_ids:
-            m = copy.copy(gone)
+            m = marker_copy(gone)
             m.id = track_id
             markers.append(m)
 
@@ -299,10 +334,10 @@ def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray
         template.pose.orientation.w = 1.0
         template.scale.x = PATH_WIDTH_M
         for track_id, path, (r, g, b, a) in zip(ids, xy[k], colours[k]):
-            m = copy.copy(template)
+            m = marker_copy(template)
             m.id = track_id
             m.color = ColorRGBA(r=r, g=g, b=b, a=a)
-            m.points = [Point(x=x, y=y) for x, y in path]  # z = 0
+            m.points = ground_points(path)
             markers.append(m)
         deletes(ns, withdrawn + fb_list)
     colour = ColorRGBA(r=FALLBACK_COLOUR[0], g=FALLBACK_COLOUR[1], b=FALLBACK_COLOUR[2], a=FALLBACK_COLOUR[3])
@@ -313,12 +348,12 @@ def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray
     fb_xy = fb_paths.transpose(1, 0, 2).tolist()  # [F][T][2]
     for track_id, path, source, radius in zip(fb_list, fb_xy, fb_source.tolist(), fb_radius.tolist()):
         if source == SOURCE_FALLBACK_STATIONARY:
-            m = copy.copy(disc)
+            m = marker_copy(disc)
             m.pose = Pose(position=Point(x=path[0][0], y=path[0][1], z=FALLBACK_DISC_HEIGHT_M / 2), orientation=Quaternion(w=1.0))
             m.scale = Vector3(x=2 * radius, y=2 * radius, z=FALLBACK_DISC_HEIGHT_M)
         else:
-            m = copy.copy(line)
-            m.points = [Point(x=x, y=y) for x, y in path]
+            m = marker_copy(line)
+            m.points = ground_points(path)
         m.id = track_id
         markers.append(m)
     deletes(FALLBACK_NAMESPACE, withdrawn)
