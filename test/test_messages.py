@@ -218,18 +218,23 @@ def test_predicted_paths_message() -> None:
 
 
 def test_fast_builders_equal_the_generated_constructors() -> None:
-    """``ground_points`` / ``marker_copy`` (built from slots) equal ``Point(x=, y=)`` / ``copy.copy`` and serialize
-    to the same bytes; a whole ``predicted_paths`` array serializes as one built with the constructors."""
+    """``ground_points`` / ``marker_copy`` (built from slots) equal ``Point(x=, y=)`` / ``copy.copy``, and a whole
+    ``predicted_paths`` array equals one built with the constructors, before and after a serialization round trip
+    (bytes are not compared: the CDR alignment padding is not initialised)."""
     import copy
 
     from geometry_msgs.msg import Point
+    from rclpy.serialization import deserialize_message
 
     from stgnit_ros.ros import messages
+
+    def wire(msg):
+        return deserialize_message(serialize_message(msg), type(msg))
 
     assert messages._FAST_MESSAGES  # the rosidl slot layout is what the fast builders expect
     xy = [[0.5, -1.25], [1e-9, 3.0], [-7.0, 0.0]]
     fast, plain = messages.ground_points(xy), [Point(x=x, y=y) for x, y in xy]
-    assert fast == plain and all(serialize_message(a) == serialize_message(b) for a, b in zip(fast, plain))
+    assert fast == plain and all(wire(a) == b for a, b in zip(fast, plain))
     template = Marker(ns="stgnit/mode0", id=3, type=Marker.LINE_STRIP, points=plain)
     template.scale.x = 0.06
     dup = messages.marker_copy(template)
@@ -243,7 +248,7 @@ def test_fast_builders_equal_the_generated_constructors() -> None:
         slow = predicted_paths_message(result, 1_000_000_000)
     finally:
         messages._FAST_MESSAGES = True
-    assert msg == slow and serialize_message(msg) == serialize_message(slow)
+    assert msg == slow and wire(msg) == wire(slow)  # (colours are float32 on the wire)
 
 
 def test_marker_colour_follows_the_mode_probability() -> None:
