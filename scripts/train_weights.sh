@@ -9,6 +9,8 @@
 # of the shipped weights: INIT=1 DATASET=eth_ucy, README "Training").
 # VARIANT: wo_code (no observation state anywhere), wo_clu (nodes in shuffled order).
 # MINUTES: the job's wall-clock budget (the learning rate's cosine decay spans it); default 30.
+# Or @<N>e (e.g. hotel@9e): N epochs, the cosine decay spanning them, however long they take
+# (round 5: the same epochs as round 4 on a machine of another speed).
 # Each job writes runs/<name>/ and copies best.pt and log.jsonl to stgnit_ros/weights/.
 # Two lanes in parallel (one torch thread each) use both cores of a 2-core machine; or one
 # job on both cores: torchrun --nproc_per_node 2 -m stgnit_ros.tools.train ... (DDP, gloo).
@@ -24,7 +26,12 @@ PY=${PY:-.venv/bin/python}
 DATA=${DATA:-../shared/data}
 for job in "$@"; do
   minutes=30
+  budget=()
   [[ "$job" == *@* ]] && minutes=${job#*@} && job=${job%@*}
+  if [[ "$minutes" == *e ]]; then
+    budget=(--set train.lr_schedule=epochs --set train.epochs="${minutes%e}")
+    minutes=600
+  fi
   scene=${job%%:*}
   variant=""
   [[ "$job" == *:* ]] && variant=${job#*:}
@@ -49,9 +56,9 @@ for job in "$@"; do
     rm -f "runs/$name/last.pt"
     extra+=(--init "runs/$name/init.pt")
   fi
-  echo "[$(date +%T)] training $name ($dataset, $minutes min)"
+  echo "[$(date +%T)] training $name ($dataset, ${budget[*]:-$minutes min})"
   OMP_NUM_THREADS=1 "$PY" -m stgnit_ros.tools.train --config config/train.yaml --dataset "$dataset" --test-scene "$test_scene" \
-    --data-root "$DATA" --out "runs/$name" --quiet --set train.max_minutes="$minutes" "${extra[@]}"
+    --data-root "$DATA" --out "runs/$name" --quiet --set train.max_minutes="$minutes" "${budget[@]}" "${extra[@]}"
   cp "runs/$name/best.pt" "${WEIGHTS_OUT:-stgnit_ros/weights}/$name.pt"
   cp "runs/$name/log.jsonl" "${WEIGHTS_OUT:-stgnit_ros/weights}/$name.log.jsonl"
   mkdir -p checkpoints && cp "runs/$name/last.pt" "checkpoints/$name.last.pt"
