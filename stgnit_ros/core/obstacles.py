@@ -77,7 +77,8 @@ class OccupancyMap:
         """``(table [Hb + 1, Wb + 1] int32, b)``: the summed-area table of occupied cells pooled in
         ``b x b`` blocks (``table[r, c]`` = occupied cells in block rows ``< r`` and columns ``< c``);
         ``b`` is 1 (single cells) unless the grid has more than 4M cells, so the table stays under
-        16 MB. Made once per grid (the first call; :class:`ObstacleNodes` makes it when a map is prepared)."""
+        16 MB. Made once per grid (the first call; :class:`ObstacleNodes` makes it when a map is prepared), so
+        ``occupied`` must not be edited in place afterwards (a new grid, e.g. :meth:`with_threshold`, gets its own)."""
         if self._table is None:
             h, w = self.occupied.shape
             b = max(1, int(np.ceil(np.sqrt(h * w / 4e6))))

@@ -23,8 +23,10 @@ from stgnit_ros.core.obstacles import OccupancyMap
 SAMPLES_PER_CELL = 4
 #: Most samples per segment (a wild, very long segment is sampled more coarsely).
 MAX_SAMPLES = 256
-#: Bound on the sampled points of one vectorised chunk of tracks.
+#: Bound on the sampled points of one vectorised chunk of segments.
 _CHUNK_POINTS = 2_000_000
+#: Margin of the segments' bounding boxes (metres) in the occupied-cell test.
+_BOX_MARGIN_M = 1e-6
 
 
 def stop_at_obstacles(paths: np.ndarray, start: np.ndarray, grid: OccupancyMap, transform: object | None = None) -> tuple[np.ndarray, int]:
@@ -52,7 +54,8 @@ def stop_at_obstacles(paths: np.ndarray, start: np.ndarray, grid: OccupancyMap, 
     samples = int(np.clip(np.ceil(longest * SAMPLES_PER_CELL / grid.resolution), 1, MAX_SAMPLES))
     frac = (np.arange(samples) + 1.0) / samples  # [S], the segment's end included
     blocked = np.zeros((k, t_len, n), dtype=bool)
-    near = finite & grid.any_occupied_between(np.minimum(prev, pts), np.maximum(prev, pts))  # [K, T, N]
+    # The boxes are widened by a micrometre: a sample a + (b - a) * frac may round just past b.
+    near = finite & grid.any_occupied_between(np.minimum(prev, pts) - _BOX_MARGIN_M, np.maximum(prev, pts) + _BOX_MARGIN_M)  # [K, T, N]
     a_all, b_all = prev[near], pts[near]  # [C, 2] the segments that may touch an occupied cell
     hits = np.zeros(len(a_all), dtype=bool)
     chunk = max(1, _CHUNK_POINTS // samples)
