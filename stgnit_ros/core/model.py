@@ -207,7 +207,7 @@ class ChannelledSTGCN(nn.Module):
         row = pairs[:, 0] * n + pairs[:, 1]  # receiving node (b, i), flat
         col = pairs[:, 0] * n + pairs[:, 2]  # sending node (b, j), flat
         a = _row_softmax_weights(edges, row, b * n)  # [P, T, C]
-        sent = take_rows(self.nb_w(x).permute(0, 2, 1, 3).reshape(b * n, t_len, c), col)
+        sent = take_rows(_node_rows(self.nb_w(x)), col)
         if self.edge_w is not None:
             sent = sent + self.edge_w(edges)
         msg = x.new_zeros(b * n, t_len, c).index_add(0, row, a * sent)
@@ -286,7 +286,7 @@ class STGCN(nn.Module):
         top.scatter_reduce_(0, row[:, None].expand(-1, t_len), score, reduce="amax", include_self=True)
         w = torch.exp(score - take_rows(top, row))  # [P, T]
         denom = torch.exp(-top).index_add_(0, row, w)  # self loop + neighbours, [B * N, T]
-        sent = self.nb_w(x).permute(0, 2, 1, 3).reshape(b * n, t_len, c)
+        sent = _node_rows(self.nb_w(x))
         msg = x.new_zeros(b * n, t_len, c).index_add_(0, row, (w / take_rows(denom, row)).unsqueeze(-1) * take_rows(sent, col))
         return msg.reshape(b, n, t_len, c).permute(0, 2, 1, 3)
 

@@ -264,7 +264,7 @@ def probability_colour(prob: np.ndarray) -> np.ndarray:
 #: Whether the generated message classes have the slot layout the fast builders below rely on
 #: (rosidl_generator_py: one ``_<field>`` slot per field and ``_check_fields``); else the plain constructors are used.
 _FAST_MESSAGES = {"_x", "_y", "_z", "_check_fields"} <= set(Point.__slots__) and "_check_fields" in Marker.__slots__
-_CHECK_FIELDS = Point()._check_fields  # what the generated constructors set (ROS_PYTHON_CHECK_FIELDS)
+_CHECK_FIELDS = Point()._check_fields if _FAST_MESSAGES else False  # what the generated constructors set (ROS_PYTHON_CHECK_FIELDS)
 
 
 def ground_points(xy: list[list[float]]) -> list[Point]:
