@@ -11,7 +11,8 @@
 # MINUTES: the job's wall-clock budget (the learning rate's cosine decay spans it); default 30.
 # Or @<N>e (e.g. hotel@9e): N epochs, the cosine decay spanning them, however long they take
 # (round 5: the same epochs as round 4 on a machine of another speed).
-# Each job writes runs/<name>/ and copies best.pt and log.jsonl to stgnit_ros/weights/.
+# Each job writes runs/<name>/ and copies best.pt and log.jsonl to stgnit_ros/weights/ (WEIGHTS_OUT)
+# and last.pt to checkpoints/ (CKPT_OUT).
 # Two lanes in parallel (one torch thread each) use both cores of a 2-core machine; or one
 # job on both cores: torchrun --nproc_per_node 2 -m stgnit_ros.tools.train ... (DDP, gloo).
 # RESUME=1 continues each job from runs/<name>/last.pt, or from the committed
@@ -20,6 +21,9 @@
 # INIT=1 warm-starts each job from the shipped stgnit_ros/weights/<name>.pt (weights only: a
 # fresh optimiser, schedule, budget and best-so-far; stgnit-train --init), e.g. to fine-tune
 # the shipped models on another data mix; MINUTES is then the job's new minutes.
+# INIT_FROM=DIR warm-starts from DIR/<name>.pt instead (e.g. an earlier round's weights:
+# git show <commit>:stgnit_ros/weights/<name>.pt > DIR/<name>.pt).
+# SETS="section.key=value ..." adds --set overrides to every job (e.g. train.augment_gap_prob=0.1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -51,8 +55,9 @@ for job in "$@"; do
       mkdir -p "runs/$name" && cp "checkpoints/$name.last.pt" "runs/$name/last.pt" && cp "stgnit_ros/weights/$name.log.jsonl" "runs/$name/log.jsonl"
     fi
   fi
-  if [[ "${INIT:-0}" == 1 ]]; then
-    mkdir -p "runs/$name" && cp "stgnit_ros/weights/$name.pt" "runs/$name/init.pt"
+  for kv in ${SETS:-}; do extra+=(--set "$kv"); done
+  if [[ "${INIT:-0}" == 1 || -n "${INIT_FROM:-}" ]]; then
+    mkdir -p "runs/$name" && cp "${INIT_FROM:-stgnit_ros/weights}/$name.pt" "runs/$name/init.pt"
     rm -f "runs/$name/last.pt"
     extra+=(--init "runs/$name/init.pt")
   fi
@@ -61,6 +66,6 @@ for job in "$@"; do
     --data-root "$DATA" --out "runs/$name" --quiet --set train.max_minutes="$minutes" "${budget[@]}" "${extra[@]}"
   cp "runs/$name/best.pt" "${WEIGHTS_OUT:-stgnit_ros/weights}/$name.pt"
   cp "runs/$name/log.jsonl" "${WEIGHTS_OUT:-stgnit_ros/weights}/$name.log.jsonl"
-  mkdir -p checkpoints && cp "runs/$name/last.pt" "checkpoints/$name.last.pt"
+  mkdir -p "${CKPT_OUT:-checkpoints}" && cp "runs/$name/last.pt" "${CKPT_OUT:-checkpoints}/$name.last.pt"
   echo "[$(date +%T)] done $name"
 done
