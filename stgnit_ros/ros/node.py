@@ -539,6 +539,17 @@ class PredictorNode(LifecycleNode):
     def _on_diagnostics(self) -> None:
         self._publish(self.diagnostics_pub, self.diagnostics())
 
+    def count_executor_error(self, exc: BaseException) -> None:
+        """An error rclpy raised out of the executor, outside the node's callbacks: counted as a dropped input
+        (``executor_error``) once configured, logged (throttled) in any state."""
+        detail = f"the executor raised {exc!r}: that input is lost, the node goes on"
+        with self._lock:
+            service = self.service
+            if service is not None:
+                service.reject("executor_error", 1, detail, self._now_ns())
+                return
+        self.get_logger().error(detail, throttle_duration_sec=5.0)
+
 
 #: Seconds the process keeps spinning after the lifecycle shutdown transition, so that DDS
 #: delivers the transition's answer to the manager before the node leaves the graph (under
@@ -550,6 +561,25 @@ def _linger(node: PredictorNode, seconds: float) -> None:
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def spin_until_finalized(node: PredictorNode) -> None:
+    """Spin ``node`` until its lifecycle shutdown (``node.finalized``) or until the context is shut down (SIGINT).
+
+    The node's own callbacks guard themselves; an error rclpy raises out of the executor beside them
+    (e.g. taking a message fails) does not end the node: while the context runs it is counted
+    (``executor_error``, in ``/diagnostics``) and logged, throttled, and spinning goes on. Once SIGINT
+    has shut the context down, such an error (a take racing the shutdown) ends the spin quietly.
+    """
+    while rclpy.ok() and not node.finalized.done():
+        try:
+            rclpy.spin_until_future_complete(node, node.finalized)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception as exc:  # noqa: BLE001 - the node must keep running
+            if not rclpy.ok():
+                return
+            node.count_executor_error(exc)
 
 
 def _close(node: PredictorNode | None) -> None:
@@ -567,7 +597,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         try:
             node = PredictorNode()
-            rclpy.spin_until_future_complete(node, node.finalized)  # until SIGINT or the lifecycle shutdown
+            spin_until_finalized(node)  # until SIGINT or the lifecycle shutdown
             _linger(node, SHUTDOWN_LINGER_S)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
