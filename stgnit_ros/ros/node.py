@@ -558,9 +558,14 @@ SHUTDOWN_LINGER_S = 1.0
 
 
 def _linger(node: PredictorNode, seconds: float) -> None:
+    """Keep spinning ``seconds`` after the lifecycle shutdown (only a grace period: it ends early, quietly, when the
+    context goes down or the executor raises)."""
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
+    while rclpy.ok() and time.monotonic() < end:
+        try:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        except Exception:  # noqa: BLE001 - the node is finished; nothing is lost by leaving now
+            return
 
 
 def spin_until_finalized(node: PredictorNode) -> None:
@@ -598,7 +603,8 @@ def main(args: list[str] | None = None) -> int:
         try:
             node = PredictorNode()
             spin_until_finalized(node)  # until SIGINT or the lifecycle shutdown
-            _linger(node, SHUTDOWN_LINGER_S)
+            if node.finalized.done():
+                _linger(node, SHUTDOWN_LINGER_S)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except StartupError as exc:
