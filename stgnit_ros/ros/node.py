@@ -579,7 +579,7 @@ def spin_until_finalized(node: PredictorNode) -> None:
     while rclpy.ok() and not node.finalized.done():
         try:
             rclpy.spin_until_future_complete(node, node.finalized)
-        except (KeyboardInterrupt, ExternalShutdownException):
+        except ExternalShutdownException:  # an Exception too: the shutdown itself, for main (KeyboardInterrupt is not caught here)
             raise
         except Exception as exc:  # noqa: BLE001 - the node must keep running
             if not rclpy.ok():
