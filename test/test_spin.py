@@ -13,8 +13,8 @@ from test.test_node import model_override
 
 def test_an_executor_error_is_counted_and_the_node_goes_on(small_checkpoint: Path) -> None:
     rclpy.init()
+    predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint))
     try:
-        predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint))
         seen: dict = {}
         calls = []
 
@@ -34,15 +34,15 @@ def test_an_executor_error_is_counted_and_the_node_goes_on(small_checkpoint: Pat
         assert seen["count"] == 1
         assert seen["state"] == "active"
         assert any("executor_error" in text for text in seen["diagnostics"]), seen["diagnostics"]
-        predictor.destroy_node()
     finally:
+        predictor.destroy_node()  # else it stays in the graph and answers for /stgnit_predictor in later tests
         rclpy.try_shutdown()
 
 
 def test_an_error_after_the_context_shut_down_ends_the_spin_quietly(small_checkpoint: Path) -> None:
     rclpy.init()
+    predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint))
     try:
-        predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint))
         service = predictor.service
 
         def shut_down_then_fail() -> None:  # SIGINT shuts the context down; a take in flight then fails
@@ -55,4 +55,5 @@ def test_an_error_after_the_context_shut_down_ends_the_spin_quietly(small_checkp
         assert not predictor.finalized.done()
         assert service.counters.dropped["executor_error"] == 0
     finally:
+        predictor.destroy_node()
         rclpy.try_shutdown()
