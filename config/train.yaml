@@ -24,6 +24,12 @@ model:
   # on every pedestrian, published first (docs/results/diag: a separate guess head was worse).
   guess_mode: 1
   guess_loss_weight: 1.0
+  # Option, off: a penalty on predicted points within obstacle_loss_radius of an obstacle node (measured in
+  # round 7 on the default model: weight 1 left the network's own share in occupied cells level, weight 10 cost
+  # 8 % of validation minADE_3; docs/results/diag "Round 7").
+  obstacle_loss_weight: 0.0
+  obstacle_loss_radius: 0.25
+  obstacle_loss_substeps: 3
   decoder_skip: true     # measured: runs/sweep (docs/design-choices.md)
   velocity_prior: true   # measured: without it 0.90 vs 0.38 m validation minADE_3 after one epoch
   # Crowded training scenes (24+ pedestrians) get the node's edge limits: 4 m between pedestrians,
@@ -53,6 +59,9 @@ train:
   augment_gap_prob: 0.0
   two_pass: true
   sim_window_stride: 3   # every 3rd simulated window (with --dataset eth_ucy+sim)
+  # Round 7 (the default model, the only one trained on the simulated scenes): their windows also as the
+  # sensor sees them (p-c: occlusion gaps), as the node gets them (docs/results/diag "Round 7").
+  sim_sensor_view: true
   mode: p
   # Round 4: validate and ship the moving average of the weights (measured: docs/results/diag "Round 4").
   ema_decay: 0.998

@@ -67,6 +67,15 @@ class ModelConfig:
     guess_mode: int | None = None
     #: Weight of the single guess's own ADE in the training loss.
     guess_loss_weight: float = 1.0
+    #: Our option, obstacles that are learnt: weight of a penalty on predicted points (and points
+    #: along each step's segment) closer than ``obstacle_loss_radius`` to a static obstacle node of the
+    #: scene (``core.model.obstacle_penetration``), on the pedestrians whose ground truth keeps that
+    #: clearance; 0 = off (the paper's loss). The paths a planner reads should not enter walls.
+    obstacle_loss_weight: float = 0.0
+    #: Clearance (metres) from an obstacle node (a pooled occupied cell's centroid) below which a point is penalised.
+    obstacle_loss_radius: float = 0.25
+    #: Points per predicted step checked by the penalty (on the segment from the step before; 1 = the step only).
+    obstacle_loss_substeps: int = 3
     #: Our addition: the decoder also sees GRU_vf's last hidden state (see core/model.py).
     decoder_skip: bool = True
     #: Our option: displacements are decoded as offsets from the last velocity (see core/model.py).
@@ -142,6 +151,9 @@ class TrainConfig:
     #: Simulated recordings (``--dataset ...+sim``) contribute every k-th window, so that ETH/UCY is not
     #: outweighed (24 simulated scenes give 6628 windows, an ETH/UCY split 3200-3900).
     sim_window_stride: int = 3
+    #: Our option: simulated recordings also contribute their windows under ``p-c``, the histories as
+    #: the robot's sensor sees them (occlusion gaps; futures complete), as the node gets them.
+    sim_sensor_view: bool = False
     mode: str = "p"  # training condition: "p" (pad) or "f" (filtration)
     grad_clip: float = 5.0
     val_every: int = 1

@@ -44,8 +44,9 @@ def synthetic_windows(count: int = 24) -> list[Window]:
 
 
 def run_steps(par: Parallel) -> tuple[dict[str, torch.Tensor], list[float]]:
-    """One optimiser step of ``batch_loss`` (two passes, rotation, mirror and scale augmentation) per global batch of
-    ``GLOBAL_BATCHES`` windows, this process taking its share; returns the parameters and the global loss of each step."""
+    """One optimiser step of ``batch_loss`` (two passes, rotation, mirror and scale augmentation, the obstacle penalty)
+    per global batch of ``GLOBAL_BATCHES`` windows, this process taking its share; returns the parameters and the
+    global loss of each step."""
     torch.manual_seed(0)
     model = STGNIT(MODEL)
     net = DDP(model, find_unused_parameters=True) if par.world > 1 else model
@@ -61,7 +62,9 @@ def run_steps(par: Parallel) -> tuple[dict[str, torch.Tensor], list[float]]:
         chosen = np.arange(start, start + size) % len(samples)
         start += size
         idx = [int(i) for i in par.shard(chosen)]
-        loss, _ = batch_loss(net, samples, idx, "cpu", MODEL.mode_loss_weight, par, rng, two_pass=True, scale_max=1.3)
+        loss, parts = batch_loss(net, samples, idx, "cpu", MODEL.mode_loss_weight, par, rng, two_pass=True, scale_max=1.3,
+                                 obstacle=(1.0, 0.5, 3))
+        assert "obstacle" in parts
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)

@@ -516,10 +516,48 @@ def best_mode(pred: torch.Tensor, batch: GraphBatch) -> torch.Tensor:
     return err.argmin(dim=1)
 
 
+def obstacle_penetration(
+    paths: torch.Tensor, batch: GraphBatch, radius: float, substeps: int = 1, nodes: torch.Tensor | None = None
+) -> torch.Tensor:
+    """How far paths come inside ``radius`` of the scene's static obstacle nodes: ``[B, K, N]``.
+
+    ``paths [B, K, T_pred, N, 2]`` (scene-relative, as ``batch.future``) start at
+    ``batch.last_position [B, N, 2]``; each step's segment is sampled at ``substeps`` points (its
+    end included), so a path that hops over a thin wall between two steps is caught too. For each
+    sampled point ``p`` and obstacle node ``o`` (``batch.is_obstacle``, positions at the last history
+    step) the penalty is ``relu(radius - |p - o|)``, summed over the points and the obstacle nodes.
+    ``nodes [B, N]`` bool: the nodes to compute (default: the predicted ones); 0 elsewhere and in
+    scenes without obstacle nodes. Differentiable in ``paths``.
+    """
+    b, k, t_pred, n, _ = paths.shape
+    out = paths.new_zeros(b, n, k)
+    obst = batch.is_obstacle & batch.node_mask  # [B, N]
+    per_scene = obst.sum(dim=1)
+    rows = ((batch.predict if nodes is None else nodes) & (per_scene > 0)[:, None]).nonzero()  # [R, 2]: (scene, node)
+    if len(rows) == 0:
+        return out.permute(0, 2, 1)
+    m = int(per_scene.max())
+    # The obstacle nodes of each scene compacted into the first m slots: [B, M, 2], [B, M]
+    order = torch.argsort((~obst).to(torch.int8), dim=1, stable=True)[:, :m]
+    obst_pos = torch.take_along_dim(batch.features[:, -1, :, :2], order[..., None], dim=1)
+    obst_ok = torch.take_along_dim(obst, order, dim=1)
+    sb, sn = rows[:, 0], rows[:, 1]
+    own = paths[sb, :, :, sn]  # [R, K, T_pred, 2]
+    start = batch.last_position[sb, sn][:, None, None].expand(-1, k, 1, 2)
+    full = torch.cat([start, own], dim=2)  # [R, K, T_pred + 1, 2]
+    frac = torch.arange(1, substeps + 1, dtype=paths.dtype, device=paths.device) / substeps  # [S]
+    seg = full[:, :, :-1, None] + frac[:, None] * (full[:, :, 1:, None] - full[:, :, :-1, None])  # [R, K, T, S, 2]
+    pts = seg.reshape(len(rows), k * t_pred * substeps, 2)
+    d = torch.linalg.norm(pts[:, :, None] - obst_pos[sb][:, None], dim=-1)  # [R, P, M]
+    depth = torch.relu(radius - d) * obst_ok[sb][:, None].to(d.dtype)
+    out = out.index_put((sb, sn), depth.sum(dim=-1).reshape(len(rows), k, -1).sum(dim=-1))
+    return out.permute(0, 2, 1)
+
+
 def stgnit_loss(
     pred: torch.Tensor, logits: torch.Tensor, batch: GraphBatch, mode_weight: float, normaliser: float | None = None,
     expected_weight: float = 0.0, expected_detach: bool = False, guess_mode: int | None = None,
-    guess_weight: float = 1.0,
+    guess_weight: float = 1.0, obstacle_weight: float = 0.0, obstacle_radius: float = 0.25, obstacle_substeps: int = 3,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Training loss: best-of-K ADE + ``mode_weight`` x cross-entropy of the mode logits to the best
     mode (+ ``expected_weight`` x the expected ADE under the mode probabilities, our option)
@@ -533,6 +571,10 @@ def stgnit_loss(
     on their own (the top mode is what a planner with ``num_modes: 1`` gets); best-of-K alone
     trains only the best mode of each sample. ``expected_detach``: the probabilities in that
     term carry no gradient (it shapes the paths, not the mode head).
+    ``obstacle_weight`` > 0 (our option): + that weight x the mean over the K modes of
+    :func:`obstacle_penetration` (``obstacle_radius``, ``obstacle_substeps``), on the scored nodes
+    whose ground-truth future keeps the clearance (annotations that graze a wall do not pull the
+    paths into it).
     Returns the loss and its parts (per scored node, for logging).
     """
     err = torch.linalg.norm(pred - batch.future.unsqueeze(1), dim=-1).mean(dim=2)  # [B, K, N]
@@ -555,4 +597,13 @@ def stgnit_loss(
         expected = ((prob * err).sum(dim=1) * mask).sum() / norm
         loss = loss + expected_weight * expected
         parts["expected_ade"] = float(expected.detach()) * norm / per_node
+    if obstacle_weight > 0:
+        scored = batch.future_mask.bool()
+        with torch.no_grad():
+            gt = obstacle_penetration(batch.future.unsqueeze(1), batch, obstacle_radius, obstacle_substeps, scored)[:, 0]
+        clear = scored & (gt == 0)  # [B, N]
+        pen = obstacle_penetration(pred, batch, obstacle_radius, obstacle_substeps, clear)  # [B, K, N]
+        obstacle = pen.mean(dim=1).sum() / norm
+        loss = loss + obstacle_weight * obstacle
+        parts["obstacle"] = float(obstacle.detach()) * norm / per_node
     return loss, parts

@@ -71,12 +71,16 @@ def load_config(path: Path | None, overrides: list[str]) -> tuple[StgnitConfig, 
     return cfg, train
 
 
-def _windows(recs: list, mode: str, sim_stride: int = 1) -> list:
-    """Every window of ``recs`` under condition ``mode``; of simulated recordings (``sim_*``) every ``sim_stride``-th."""
+def _windows(recs: list, mode: str, sim_stride: int = 1, sim_sensor_view: bool = False) -> list:
+    """Every window of ``recs`` under condition ``mode``; of simulated recordings (``sim_*``) every
+    ``sim_stride``-th, and with ``sim_sensor_view`` also every ``sim_stride``-th under ``p-c`` (the sensor's view)."""
     out = []
     for rec in recs:
-        ws = windows(rec, mode)
-        out.extend(ws[::sim_stride] if rec.name.startswith("sim_") else ws)
+        if not rec.name.startswith("sim_"):
+            out.extend(windows(rec, mode))
+            continue
+        for cond in [mode, "p-c"] if sim_sensor_view and mode != "p-c" else [mode]:
+            out.extend(windows(rec, cond)[::sim_stride])
     return out
 
 
@@ -134,14 +138,15 @@ def batch_loss(
     model: torch.nn.Module, samples: TrainingSamples, indices: list[int], device: str, mode_weight: float,
     par: Parallel, rng: np.random.Generator | None, two_pass: bool, expected_weight: float = 0.0,
     expected_detach: bool = False, guess_mode: int | None = None, guess_weight: float = 1.0,
-    rotate: bool = True, flip: bool = True, scale_max: float = 1.0,
+    rotate: bool = True, flip: bool = True, scale_max: float = 1.0, obstacle: tuple[float, float, int] = (0.0, 0.25, 3),
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of this rank's ``indices`` of one global batch, normalised by the global count of scored
     pedestrians (so the gradients averaged by DDP equal one process's on the whole batch).
 
     ``rng``: draws the augmentation of the whole global batch (same on every rank); None = no augmentation.
     ``rotate``, ``flip``: which of the two to draw; ``scale_max`` > 1: each scene also scaled by a factor
-    drawn log-uniformly from ``[1 / scale_max, scale_max]``.
+    drawn log-uniformly from ``[1 / scale_max, scale_max]``. ``obstacle``: the obstacle penalty's
+    ``(weight, radius, substeps)`` (:func:`core.model.stgnit_loss`; weight 0 = off).
     """
     net = model.module if isinstance(model, DDP) else model
     scenes = two_pass_scenes(net, samples, indices, device) if two_pass else [samples[i] for i in indices]
@@ -155,7 +160,8 @@ def batch_loss(
     count = par.sum([float(batch.future_mask.sum())])[0]
     pred, logits = model(batch)
     loss, parts = stgnit_loss(pred, logits, batch, mode_weight, normaliser=max(count, 1.0), expected_weight=expected_weight,
-                               expected_detach=expected_detach, guess_mode=guess_mode, guess_weight=guess_weight)
+                               expected_detach=expected_detach, guess_mode=guess_mode, guess_weight=guess_weight,
+                               obstacle_weight=obstacle[0], obstacle_radius=obstacle[1], obstacle_substeps=obstacle[2])
     return loss * par.world, parts
 
 
@@ -214,8 +220,9 @@ def train(
     lead = par.rank == 0
     out_dir.mkdir(parents=True, exist_ok=True)
     stride = tcfg.sim_window_stride
-    train_w = _windows(training_recordings(dataset, data_root, test_scene, "train", cache_dir), tcfg.mode, stride)
-    val_w = _windows(training_recordings(dataset, data_root, test_scene, "val", cache_dir), tcfg.mode, stride)
+    sensor = tcfg.sim_sensor_view
+    train_w = _windows(training_recordings(dataset, data_root, test_scene, "train", cache_dir), tcfg.mode, stride, sensor)
+    val_w = _windows(training_recordings(dataset, data_root, test_scene, "val", cache_dir), tcfg.mode, stride, sensor)
     train_set = TrainingSamples(train_w, cfg.ordering, cfg.obstacles, gap_prob=tcfg.augment_gap_prob, seed=tcfg.seed + par.rank)
     val_set = TrainingSamples(val_w, cfg.ordering, cfg.obstacles)
     model = STGNIT(cfg.model).to(tcfg.device)
@@ -267,7 +274,7 @@ def train(
         n_batches = len(order) // tcfg.batch_size
         if tcfg.max_steps_per_epoch:
             n_batches = min(n_batches, tcfg.max_steps_per_epoch)
-        losses, ces, guesses, seen = [], [], [], 0
+        losses, ces, guesses, obstacles, seen = [], [], [], [], 0
         t_epoch = time.perf_counter()
         bar = tqdm(range(n_batches), desc=f"epoch {epoch}", disable=not (progress and lead), leave=False)
         stop = False
@@ -284,7 +291,8 @@ def train(
                                      par, rng if augment else None, tcfg.two_pass,
                                      cfg.model.expected_ade_weight if cfg.model.mode_head else 0.0, cfg.model.expected_ade_detach,
                                      cfg.model.guess_mode, cfg.model.guess_loss_weight,
-                                     tcfg.augment_rotate, tcfg.augment_flip, tcfg.augment_scale)
+                                     tcfg.augment_rotate, tcfg.augment_flip, tcfg.augment_scale,
+                                     (cfg.model.obstacle_loss_weight, cfg.model.obstacle_loss_radius, cfg.model.obstacle_loss_substeps))
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg.grad_clip)
@@ -297,6 +305,8 @@ def train(
             ces.append(parts["ce"])
             if "guess_ade" in parts:
                 guesses.append(parts["guess_ade"])
+            if "obstacle" in parts:
+                obstacles.append(parts["obstacle"])
             seen += tcfg.batch_size
             bar.set_postfix(loss=f"{np.mean(losses[-50:]):.3f}")
             # Every rank stops at the same step (rank 0's clock decides).
@@ -315,6 +325,8 @@ def train(
         }
         if guesses:
             record["train_guess_ade"] = float(np.mean(guesses))
+        if obstacles:
+            record["train_obstacle"] = float(np.mean(obstacles))
         if lead:
             with log_path.open("a") as fh:
                 fh.write(json.dumps(record) + "\n")
