@@ -41,7 +41,7 @@ def main() -> None:
     torch.manual_seed(0)
     cfg, tcfg = load_config(Path("config/train.yaml"), args.overrides)
     recs = training_recordings(args.dataset, args.data_root, args.scene, "train", Path("runs/sim_cache"))
-    samples = TrainingSamples(_windows(recs, tcfg.mode, tcfg.sim_window_stride), cfg.ordering, cfg.obstacles)
+    samples = TrainingSamples(_windows(recs, tcfg.mode, tcfg.sim_window_stride, tcfg.sim_sensor_view), cfg.ordering, cfg.obstacles)
     rng = np.random.default_rng(0)
     order = rng.permutation(len(samples))
     total = args.warmup + args.steps
