@@ -557,7 +557,8 @@ def obstacle_penetration(
 def stgnit_loss(
     pred: torch.Tensor, logits: torch.Tensor, batch: GraphBatch, mode_weight: float, normaliser: float | None = None,
     expected_weight: float = 0.0, expected_detach: bool = False, guess_mode: int | None = None,
-    guess_weight: float = 1.0, obstacle_weight: float = 0.0, obstacle_radius: float = 0.25, obstacle_substeps: int = 3,
+    guess_weight: float = 1.0, obstacle_weight: float = 0.0, obstacle_radius: float = ModelConfig.obstacle_loss_radius,
+    obstacle_substeps: int = ModelConfig.obstacle_loss_substeps,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Training loss: best-of-K ADE + ``mode_weight`` x cross-entropy of the mode logits to the best
     mode (+ ``expected_weight`` x the expected ADE under the mode probabilities, our option)

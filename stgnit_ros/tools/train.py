@@ -138,7 +138,7 @@ def batch_loss(
     model: torch.nn.Module, samples: TrainingSamples, indices: list[int], device: str, mode_weight: float,
     par: Parallel, rng: np.random.Generator | None, two_pass: bool, expected_weight: float = 0.0,
     expected_detach: bool = False, guess_mode: int | None = None, guess_weight: float = 1.0,
-    rotate: bool = True, flip: bool = True, scale_max: float = 1.0, obstacle: tuple[float, float, int] = (0.0, 0.25, 3),
+    rotate: bool = True, flip: bool = True, scale_max: float = 1.0, obstacle: tuple[float, float, int] | None = None,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of this rank's ``indices`` of one global batch, normalised by the global count of scored
     pedestrians (so the gradients averaged by DDP equal one process's on the whole batch).
@@ -146,7 +146,7 @@ def batch_loss(
     ``rng``: draws the augmentation of the whole global batch (same on every rank); None = no augmentation.
     ``rotate``, ``flip``: which of the two to draw; ``scale_max`` > 1: each scene also scaled by a factor
     drawn log-uniformly from ``[1 / scale_max, scale_max]``. ``obstacle``: the obstacle penalty's
-    ``(weight, radius, substeps)`` (:func:`core.model.stgnit_loss`; weight 0 = off).
+    ``(weight, radius, substeps)`` (:func:`core.model.stgnit_loss`; None or weight 0 = off).
     """
     net = model.module if isinstance(model, DDP) else model
     scenes = two_pass_scenes(net, samples, indices, device) if two_pass else [samples[i] for i in indices]
@@ -159,9 +159,11 @@ def batch_loss(
     batch = batch.to(device)
     count = par.sum([float(batch.future_mask.sum())])[0]
     pred, logits = model(batch)
+    penalty = {}
+    if obstacle is not None:
+        penalty = {"obstacle_weight": obstacle[0], "obstacle_radius": obstacle[1], "obstacle_substeps": obstacle[2]}
     loss, parts = stgnit_loss(pred, logits, batch, mode_weight, normaliser=max(count, 1.0), expected_weight=expected_weight,
-                               expected_detach=expected_detach, guess_mode=guess_mode, guess_weight=guess_weight,
-                               obstacle_weight=obstacle[0], obstacle_radius=obstacle[1], obstacle_substeps=obstacle[2])
+                               expected_detach=expected_detach, guess_mode=guess_mode, guess_weight=guess_weight, **penalty)
     return loss * par.world, parts
 
 
