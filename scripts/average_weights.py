@@ -7,7 +7,8 @@ its round-3 weights: ``docs/results/diag/README.md`` "Round 6 candidate"), which
 in weight space for their mean to be a model of its own. Floating-point tensors are averaged (in
 float64, stored in their own dtype); other tensors are taken from the first checkpoint, as are its
 ``config`` and ``meta``; ``meta["averaged"]`` lists the inputs. The inputs must have the same model
-config and the same tensor names and shapes.
+config (as the predictor reads it: keys a checkpoint written before an option existed get that
+option's default) and the same tensor names and shapes.
 """
 
 from __future__ import annotations
@@ -17,6 +18,17 @@ from pathlib import Path
 
 import torch
 
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from stgnit_ros.config import StgnitConfig  # noqa: E402
+
+
+def _model_config(ckpt: dict) -> object:
+    """The ``ModelConfig`` of a checkpoint as :meth:`TwoPassPredictor.load` reads it (defaults filled in)."""
+    return StgnitConfig.from_dict(ckpt["config"], checkpoint=True).model
+
 
 def average_checkpoints(paths: list[Path]) -> dict:
     """The checkpoint dict (``config``, ``state_dict``, ``meta``) whose weights are the mean of ``paths``'."""
@@ -25,7 +37,7 @@ def average_checkpoints(paths: list[Path]) -> dict:
     cks = [torch.load(p, map_location="cpu", weights_only=False) for p in paths]
     first = cks[0]
     for path, ck in zip(paths[1:], cks[1:]):
-        if ck["config"]["model"] != first["config"]["model"]:
+        if _model_config(ck) != _model_config(first):
             raise ValueError(f"{path}: another model config than {paths[0]}")
         if {k: v.shape for k, v in ck["state_dict"].items()} != {k: v.shape for k, v in first["state_dict"].items()}:
             raise ValueError(f"{path}: other tensors than {paths[0]}")

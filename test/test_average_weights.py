@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from stgnit_ros.config import ModelConfig
 from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.weights import weights_dir
 from test.conftest import REPO
@@ -52,3 +53,22 @@ def test_checkpoints_of_other_architectures_are_refused(tmp_path: Path) -> None:
         avg.average_checkpoints([weights_dir() / "stgnit_hotel.pt", tmp_path / "other.pt"])
     with pytest.raises(ValueError, match="no checkpoints"):
         avg.average_checkpoints([])
+
+
+def test_a_checkpoint_written_before_an_option_existed_averages_with_one_that_has_its_default(tmp_path: Path) -> None:
+    """Round-4 checkpoints have no ``obstacle_loss_*`` keys (added in round 7, default off); a round-7 checkpoint of
+    the same network has them at their defaults: the same model config, so they average. Set to another value,
+    the key still makes the configs differ."""
+    avg = _module()
+    src = torch.load(weights_dir() / "stgnit_hotel.pt", weights_only=False)  # round 4: no obstacle_loss_* keys
+    assert not any(k.startswith("obstacle_loss") for k in src["config"]["model"])
+    defaults = ModelConfig()
+    newer = dict(src["config"]["model"], obstacle_loss_weight=defaults.obstacle_loss_weight,
+                 obstacle_loss_radius=defaults.obstacle_loss_radius, obstacle_loss_substeps=defaults.obstacle_loss_substeps)
+    torch.save(dict(src, config=dict(src["config"], model=newer)), tmp_path / "newer.pt")
+    mean = avg.average_checkpoints([weights_dir() / "stgnit_hotel.pt", tmp_path / "newer.pt"])
+    assert all(torch.equal(mean["state_dict"][k], v) for k, v in src["state_dict"].items())
+    weighted = dict(newer, obstacle_loss_weight=1.0)
+    torch.save(dict(src, config=dict(src["config"], model=weighted)), tmp_path / "weighted.pt")
+    with pytest.raises(ValueError, match="another model config"):
+        avg.average_checkpoints([weights_dir() / "stgnit_hotel.pt", tmp_path / "weighted.pt"])
