@@ -5,9 +5,10 @@ Usage: .venv/bin/python scripts/plot_training_curves.py [OUT.png]   (default doc
 Round 1 (ETH/UCY + simulated scenes) from ``docs/results/v2_stage1_logs/``, round 2 (warm start,
 ETH/UCY alone) from ``docs/results/v2_stage2_logs/``, round 3 (the single guess) from
 ``docs/results/v2_stage3_logs/``, round 4 (the moving average of the weights) from
-``stgnit_ros/weights/*.log.jsonl``, drawn end to end on one time axis. Round 1 validates on other
-windows (its include simulated ones), so the curve jumps at its end (dotted line); rounds 2-4
-validate on the same windows (round 4 the averaged weights).
+``docs/results/v2_stage4_logs/``, round 9 (every eighteenth simulated window back in the mix) from
+``stgnit_ros/weights/*.log.jsonl``, drawn end to end on one time axis. Rounds 1 and 9 validate on
+other windows (theirs include simulated ones), so the curve jumps where they start or end (dotted
+lines); rounds 2-4 validate on the same windows (rounds 4 and 9 the averaged weights).
 """
 
 from __future__ import annotations
@@ -23,9 +24,10 @@ import matplotlib.pyplot as plt
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ("eth", "hotel", "univ", "zara1", "zara2", "wo_code_hotel", "wo_clu_hotel", "wo_code_univ", "wo_clu_univ")
-ROUNDS = ("docs/results/v2_stage1_logs", "docs/results/v2_stage2_logs", "docs/results/v2_stage3_logs", "stgnit_ros/weights")
-STYLES = ("--", "-", "-", "-")
-WIDTHS = (1.2, 1.2, 1.8, 2.6)
+ROUNDS = ("docs/results/v2_stage1_logs", "docs/results/v2_stage2_logs", "docs/results/v2_stage3_logs",
+          "docs/results/v2_stage4_logs", "stgnit_ros/weights")
+STYLES = ("--", "-", "-", "-", "--")
+WIDTHS = (1.2, 1.2, 1.6, 2.0, 2.6)
 
 
 def _log(path: Path) -> list[dict]:
@@ -53,7 +55,7 @@ def main() -> None:
     for ax, title in zip(axes, ("leave-one-scene-out models", "ablations (hotel, univ)")):
         ax.set_xlabel("minutes trained (one CPU thread)")
         ax.set_ylabel("validation minADE_3 (m)")
-        ax.set_title(title + ": dashed round 1, then rounds 2-4 thicker and thicker", fontsize=9)
+        ax.set_title(title + "\ndashed: rounds 1 and 9 (validation with simulated windows); later rounds thicker", fontsize=9)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -56,19 +56,20 @@ def test_checkpoints_of_other_architectures_are_refused(tmp_path: Path) -> None:
 
 
 def test_a_checkpoint_written_before_an_option_existed_averages_with_one_that_has_its_default(tmp_path: Path) -> None:
-    """Round-4 checkpoints have no ``obstacle_loss_*`` keys (added in round 7, default off); a round-7 checkpoint of
+    """Round-4 checkpoints have no ``obstacle_loss_*`` keys (added in round 7, default off); a later checkpoint of
     the same network has them at their defaults: the same model config, so they average. Set to another value,
-    the key still makes the configs differ."""
+    the key still makes the configs differ. (The old checkpoint is the shipped one with those keys removed.)"""
     avg = _module()
-    src = torch.load(weights_dir() / "stgnit_hotel.pt", weights_only=False)  # round 4: no obstacle_loss_* keys
-    assert not any(k.startswith("obstacle_loss") for k in src["config"]["model"])
+    src = torch.load(weights_dir() / "stgnit_hotel.pt", weights_only=False)
+    old_model = {k: v for k, v in src["config"]["model"].items() if not k.startswith("obstacle_loss")}
+    torch.save(dict(src, config=dict(src["config"], model=old_model)), tmp_path / "old.pt")
     defaults = ModelConfig()
-    newer = dict(src["config"]["model"], obstacle_loss_weight=defaults.obstacle_loss_weight,
+    newer = dict(old_model, obstacle_loss_weight=defaults.obstacle_loss_weight,
                  obstacle_loss_radius=defaults.obstacle_loss_radius, obstacle_loss_substeps=defaults.obstacle_loss_substeps)
     torch.save(dict(src, config=dict(src["config"], model=newer)), tmp_path / "newer.pt")
-    mean = avg.average_checkpoints([weights_dir() / "stgnit_hotel.pt", tmp_path / "newer.pt"])
+    mean = avg.average_checkpoints([tmp_path / "old.pt", tmp_path / "newer.pt"])
     assert all(torch.equal(mean["state_dict"][k], v) for k, v in src["state_dict"].items())
     weighted = dict(newer, obstacle_loss_weight=1.0)
     torch.save(dict(src, config=dict(src["config"], model=weighted)), tmp_path / "weighted.pt")
     with pytest.raises(ValueError, match="another model config"):
-        avg.average_checkpoints([weights_dir() / "stgnit_hotel.pt", tmp_path / "weighted.pt"])
+        avg.average_checkpoints([tmp_path / "old.pt", tmp_path / "weighted.pt"])
