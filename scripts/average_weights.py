@@ -22,10 +22,10 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from stgnit_ros.config import StgnitConfig  # noqa: E402
+from stgnit_ros.config import ModelConfig, StgnitConfig  # noqa: E402
 
 
-def _model_config(ckpt: dict) -> object:
+def _model_config(ckpt: dict) -> ModelConfig:
     """The ``ModelConfig`` of a checkpoint as :meth:`TwoPassPredictor.load` reads it (defaults filled in)."""
     return StgnitConfig.from_dict(ckpt["config"], checkpoint=True).model
 
@@ -36,8 +36,9 @@ def average_checkpoints(paths: list[Path]) -> dict:
         raise ValueError("no checkpoints to average")
     cks = [torch.load(p, map_location="cpu", weights_only=False) for p in paths]
     first = cks[0]
+    first_model = _model_config(first)
     for path, ck in zip(paths[1:], cks[1:]):
-        if _model_config(ck) != _model_config(first):
+        if _model_config(ck) != first_model:
             raise ValueError(f"{path}: another model config than {paths[0]}")
         if {k: v.shape for k, v in ck["state_dict"].items()} != {k: v.shape for k, v in first["state_dict"].items()}:
             raise ValueError(f"{path}: other tensors than {paths[0]}")

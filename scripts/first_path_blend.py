@@ -56,15 +56,16 @@ def scene_curves(weights: Path, scene: str, data_root: Path) -> dict[str, dict[s
 
 def summary(res: dict[str, dict[str, dict]]) -> None:
     """Five-scene ADE_1 / CV: published, best single alpha, nested alpha per scene."""
-    one, zero = int(np.argmin(abs(ALPHAS - 1.0))), 0
+    one = int(np.argmin(abs(ALPHAS - 1.0)))
     for cond in CONDITIONS:
         ade = np.array([res[s][cond]["ade"] for s in SCENES])  # [5, A]
-        cv = ade[:, zero].sum()
+        cv = ade[:, 0].sum()  # alpha 0 = constant velocity
         total = ade.sum(axis=0) / cv
-        nested = [ade[i, int(np.argmin(np.delete(ade, i, axis=0).sum(axis=0)))] for i in range(len(SCENES))]
-        chosen = [float(ALPHAS[int(np.argmin(np.delete(ade, i, axis=0).sum(axis=0)))]) for i in range(len(SCENES))]
+        picks = [int(np.argmin(np.delete(ade, i, axis=0).sum(axis=0))) for i in range(len(SCENES))]  # chosen on the other four
+        nested = sum(ade[i, k] for i, k in enumerate(picks)) / cv
+        chosen = dict(zip(SCENES, (float(ALPHAS[k]) for k in picks)))
         print(f"{cond}: published {total[one]:.4f}, one alpha for all {ALPHAS[total.argmin()]:.2f}: {total.min():.4f}, "
-              f"nested {sum(nested) / cv:.4f} (alphas {dict(zip(SCENES, chosen))})")
+              f"nested {nested:.4f} (alphas {chosen})")
 
 
 def main() -> None:
@@ -72,9 +73,10 @@ def main() -> None:
     scenes = sys.argv[3].split(",") if len(sys.argv) > 3 else list(SCENES)
     torch.set_num_threads(1)
     res = json.loads(out.read_text()) if out.exists() else {}
+    res.pop("alphas", None)  # written first, from ALPHAS
     for scene in scenes:
         res[scene] = scene_curves(weights, scene, Path("../shared/data"))
-        out.write_text(json.dumps({"alphas": ALPHAS.tolist(), **{k: v for k, v in res.items() if k != "alphas"}}, indent=1))
+        out.write_text(json.dumps({"alphas": ALPHAS.tolist(), **res}, indent=1))
     if all(s in res for s in SCENES):
         summary(res)
 
