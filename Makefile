@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 DATA ?= ../shared/data
 OUT ?= out
 
-.PHONY: setup demo test lint eval bench clean
+.PHONY: setup demo test test-fast lint eval bench clean
 
 setup: $(STAMP)
 
@@ -31,6 +31,10 @@ demo: setup
 test: setup
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q test
+
+# The inner loop: unit and ROS tests without the slow ones (test/system and @pytest.mark.slow).
+test-fast: setup
+	$(PY) -m pytest -q -m "not slow" test
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -1,5 +1,5 @@
 # Parameters of the stgnit_predictor node; every value here is the default
-# (ServiceConfig in stgnit_ros/core/service_config.py; test/test_service.py checks they agree).
+# (ServiceConfig in stgnit_ros/core/service_config.py; test/unit/test_service.py checks they agree).
 #
 #   ros2 run stgnit_ros predictor --ros-args --params-file config/predictor.yaml
 #   ros2 launch stgnit_ros predictor.launch.py params_file:=config/predictor.yaml

@@ -1,4 +1,4 @@
-"""Stored figures of the shipped weights on a fixed evaluation subset (the regression fixture of test/test_weights.py).
+"""Stored figures of the shipped weights on a fixed evaluation subset (the regression fixture of test/system/test_weights.py).
 
 For every checkpoint ``stgnit_ros/weights/*.pt``: its sha256 and, on each subset, minADE_3 and ADE_1 (the
 first published path: the single guess, or the most likely mode) in metres, pedestrian-weighted over the

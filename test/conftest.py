@@ -193,3 +193,15 @@ def rclpy_context():
         yield
     finally:
         rclpy.shutdown()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "slow: builds, DDS end-to-end, soaks, training, full replays (not in `make test-fast`)")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Everything under ``test/system`` is slow; a test elsewhere opts in with ``@pytest.mark.slow``."""
+    system = REPO / "test" / "system"
+    for item in items:
+        if Path(str(item.fspath)).is_relative_to(system):
+            item.add_marker(pytest.mark.slow)

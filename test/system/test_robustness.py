@@ -309,7 +309,7 @@ def test_concurrent_runs_get_distinct_ros_domain_ids(tmp_path: Path) -> None:
     assert len(set(ids)) == len(ids)
     (free,) = set(DOMAIN_IDS) - set(ids)
     code = f"from pathlib import Path; from test.conftest import reserve_domain_id; print(reserve_domain_id(Path({str(tmp_path)!r}))[0])"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=Path(__file__).parents[1], timeout=120)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=Path(__file__).parents[2], timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert int(out.stdout.split()[-1]) == free
     held.append(reserve_domain_id(tmp_path))  # the subprocess ended: its id is free again
@@ -329,7 +329,7 @@ def test_hypothesis_profile_is_derandomised_in_ci() -> None:
     code = "import test.conftest; from hypothesis import settings; d = settings.default; print(d.derandomize, d.database)"
     env = {**os.environ, "CI": "true"}
     env.pop("HYPOTHESIS_PROFILE", None)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=Path(__file__).parents[1], env=env,
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=Path(__file__).parents[2], env=env,
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split()[-2:] == ["True", "None"]

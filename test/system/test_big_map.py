@@ -13,7 +13,7 @@ import pytest
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.ros.messages import occupancy_grid_message, stamp_to_ns, track_markers_message
 from stgnit_ros.ros.node import PredictorNode
-from test.test_node import Harness, model_override, spin_until, walkers
+from test.ros.test_node import Harness, model_override, spin_until, walkers
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 

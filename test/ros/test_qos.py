@@ -14,7 +14,7 @@ from visualization_msgs.msg import MarkerArray
 
 from stgnit_ros.ros.messages import track_markers_message
 from stgnit_ros.ros.node import LOST_TRACKS, PredictorNode
-from test.test_node import model_override, spin_until
+from test.ros.test_node import model_override, spin_until
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 

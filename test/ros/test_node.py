@@ -33,7 +33,7 @@ from stgnit_ros.ros.messages import (
 from stgnit_ros.ros.node import MAP_QOS, PredictorNode, StartupError
 from stgnit_ros.ros.parameters import runtime_tunable
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")

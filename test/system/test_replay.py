@@ -32,7 +32,7 @@ from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.core.service import ServiceConfig
 from stgnit_ros.ros.messages import clock_message, cloud_points, path_markers_to_arrays, stamp_to_ns, track_markers_message
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 STEP = 400_000_000
 T_START = 2_000_000_000_000
 

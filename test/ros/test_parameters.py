@@ -17,7 +17,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.ros.messages import track_markers_message
 from stgnit_ros.ros.node import PredictorNode
-from test.test_node import REPO, Harness, model_override, spin_until, walkers
+from test.ros.test_node import REPO, Harness, model_override, spin_until, walkers
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 

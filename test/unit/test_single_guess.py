@@ -14,7 +14,7 @@ from stgnit_ros.core.model import STGNIT, stgnit_loss
 from stgnit_ros.core.ordering import inverse_permutation
 from stgnit_ros.core.predictor import prepare_scene, rank_modes
 from test.conftest import walking_scene
-from test.test_model_v2 import _batch, predictor_for, service_ticks
+from test.unit.test_network import _batch, predictor_for, service_ticks
 
 
 def raw_outputs(predictor, hist: np.ndarray, predict: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

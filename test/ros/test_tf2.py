@@ -13,7 +13,7 @@ import pytest
 from stgnit_ros.ros.frames import NO_TF2, tf2_available
 from stgnit_ros.ros.messages import track_markers_message
 from stgnit_ros.ros.node import PredictorNode
-from test.test_node import Harness, model_override, spin_until, walkers
+from test.ros.test_node import Harness, model_override, spin_until, walkers
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 

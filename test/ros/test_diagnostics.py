@@ -11,7 +11,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from stgnit_ros.ros.messages import track_markers_message
 from stgnit_ros.ros.node import LOST_TRACKS, LOST_TRACKS_RMW, PredictorNode
-from test.test_node import Harness, model_override, spin_until, walkers
+from test.ros.test_node import Harness, model_override, spin_until, walkers
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 

@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from stgnit_ros.ros.node import PredictorNode
-from test.test_node import REPO, spin_until
+from test.ros.test_node import REPO, spin_until
 
 
 class Output:

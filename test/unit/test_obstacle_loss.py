@@ -11,7 +11,7 @@ from stgnit_ros.core.graph import GraphBatch
 from stgnit_ros.core.model import STGNIT, obstacle_penetration, stgnit_loss
 from stgnit_ros.data.eth_ucy import Recording, windows
 from stgnit_ros.tools.train import _windows
-from test.test_model_v2 import _batch
+from test.unit.test_network import _batch
 
 ANCHORED_MODEL = ModelConfig(guess_mode=1, velocity_prior=True)
 

@@ -12,7 +12,7 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.parameter import Parameter
 
 from stgnit_ros.ros.node import PredictorNode, StartupError
-from test.test_node import Harness, model_override, spin_until, tracker
+from test.ros.test_node import Harness, model_override, spin_until, tracker
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 

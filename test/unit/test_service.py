@@ -17,7 +17,7 @@ from stgnit_ros.core.service import (
 )
 from test.conftest import LogRecorder
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 STEP = 400_000_000
 DELAY = 100_000_000
 B0 = 1_000_000_000_000  # a step boundary

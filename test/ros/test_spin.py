@@ -8,7 +8,7 @@ from pathlib import Path
 import rclpy
 
 from stgnit_ros.ros.node import PredictorNode, spin_until_finalized
-from test.test_node import model_override
+from test.ros.test_node import model_override
 
 
 def test_an_executor_error_is_counted_and_the_node_goes_on(small_checkpoint: Path) -> None:

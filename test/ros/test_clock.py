@@ -13,7 +13,7 @@ from rosgraph_msgs.msg import Clock
 from stgnit_ros.ros.clock_monitor import ClockMonitor
 from stgnit_ros.ros.messages import ns_to_stamp
 from stgnit_ros.ros.node import PredictorNode
-from test.test_node import Harness, model_override, spin_until
+from test.ros.test_node import Harness, model_override, spin_until
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 

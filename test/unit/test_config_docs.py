@@ -10,7 +10,7 @@ import yaml
 
 from stgnit_ros.core.service import ServiceConfig
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def yaml_lines() -> dict[str, str]:
