@@ -111,6 +111,7 @@ HYPOTHESIS_SEED: int | None = None
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "slow: builds, DDS end-to-end, soaks, training, full replays (not in `make test-fast`)")
     global HYPOTHESIS_SEED
     if settings.get_current_profile_name() == "ci" or config.getoption("hypothesis_seed", None) is not None:
         return
@@ -193,10 +194,6 @@ def rclpy_context():
         yield
     finally:
         rclpy.shutdown()
-
-
-def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line("markers", "slow: builds, DDS end-to-end, soaks, training, full replays (not in `make test-fast`)")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
