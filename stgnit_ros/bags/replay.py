@@ -1,7 +1,7 @@
 """``stgnit-replay BAG``: run a bag through the predictor node's own callbacks, in bag time.
 
 No DDS and no wall clock: messages are handed to
-:class:`~stgnit_ros.ros.node.PredictorCallbacks` in log-time order and the
+:class:`~stgnit_ros.ros.callbacks.PredictorCallbacks` in log-time order and the
 timer is simulated at ``rate_hz`` in bag time, so a replay is deterministic and
 runs as fast as the CPU allows. The first tick is placed ``tick_delay_s`` after
 the first ``/tracks`` message, so the steps end at the tracker's stamps when it
@@ -36,8 +36,8 @@ from stgnit_ros.core.baselines import cvm, cvm_fan
 from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.core.service import LogFn, PredictionService, ServiceConfig, TickResult, step_ns
+from stgnit_ros.ros.callbacks import DIAGNOSTICS_PERIOD_S, NODE_NAME, PredictorCallbacks
 from stgnit_ros.ros.messages import track_update_from_markers
-from stgnit_ros.ros.node import DIAGNOSTICS_PERIOD_S, NODE_NAME, PredictorCallbacks
 
 PATHS_TOPIC = "/predicted_paths"
 POINTS_TOPIC = "/predicted_points"

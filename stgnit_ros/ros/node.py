@@ -1,9 +1,10 @@
 """The rclpy node ``stgnit_predictor`` (``ros2 run stgnit_ros predictor``), a managed (lifecycle) node.
 
-A thin adapter: :class:`PredictorCallbacks` turns messages into calls of the
-ROS-free :class:`~stgnit_ros.core.service.PredictionService` and its results
-into messages; :class:`PredictorNode` wires those callbacks to topics and
-timers. The bag replay drives the same :class:`PredictorCallbacks` in bag time.
+A thin adapter: :class:`~stgnit_ros.ros.callbacks.PredictorCallbacks` turns
+messages into calls of the ROS-free
+:class:`~stgnit_ros.core.service.PredictionService` and its results into
+messages; :class:`PredictorNode` wires those callbacks to topics and timers.
+The bag replay drives the same callbacks in bag time.
 
 Lifecycle (Nav2 style, ``lifecycle_msgs`` services under ``~/``): *configure*
 reads and validates the parameters and loads the model (a bad ``model_path``
@@ -30,7 +31,6 @@ import logging
 import signal
 import threading
 import time
-import traceback
 from typing import Any
 
 import rclpy
@@ -49,18 +49,12 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from stgnit_ros.config import STEP_S
-from stgnit_ros.core.service import BadMessage, Health, PredictionService, TickResult
+from stgnit_ros.core.service import PredictionService
+from stgnit_ros.ros.callbacks import DIAGNOSTICS_PERIOD_S, NODE_NAME, PredictorCallbacks
 from stgnit_ros.ros.clock_monitor import ClockMonitor, ClockState
 from stgnit_ros.ros.frames import NO_TF2, make_tf2_lookup
 from stgnit_ros.ros.map_worker import MapWorker
-from stgnit_ros.ros.messages import (
-    diagnostics_message,
-    ns_to_stamp,
-    occupancy_map_from_grid,
-    predicted_paths_message,
-    predicted_points_message,
-    track_update_from_markers,
-)
+from stgnit_ros.ros.messages import ns_to_stamp
 from stgnit_ros.ros.parameters import (
     AUTOSTART,
     changes_of,
@@ -70,10 +64,6 @@ from stgnit_ros.ros.parameters import (
     unknown_overrides,
 )
 
-NODE_NAME = "stgnit_predictor"
-DIAGNOSTICS_PERIOD_S = 1.0
-#: Paths vanish this many periods after their tick if no newer message replaces or deletes them.
-LIFETIME_PERIODS = 2.5
 #: Seconds (wall) after start at which the graph is checked for another node of the same name.
 DUPLICATE_CHECK_DELAY_S = 2.0
 #: Tracks messages that never reached the callback (queue overflow or network), from gaps in the publisher's
@@ -92,97 +82,6 @@ _LEVELS = {0: "OK", 1: "WARN", 2: "ERROR"}
 
 class StartupError(RuntimeError):
     """The node cannot start (bad parameter, missing model)."""
-
-
-class PredictorCallbacks:
-    """What the node does on each input, independent of rclpy's Node (shared with the bag replay)."""
-
-    def __init__(self, service: PredictionService, name: str = NODE_NAME) -> None:
-        self.service = service
-        self.name = name
-        self.lifetime_ns = round(service.config.period_ns * LIFETIME_PERIODS)
-        #: Seconds per stage of the last tick: the service's stages and ``messages`` (building both outputs).
-        self.tick_timings: dict[str, float] = {}
-        self._reported: Health | None = None
-
-    def _guard(self, what: str, now_ns: int, fn: Any) -> Any:
-        """Run ``fn``; an unexpected error is counted and logged, never raised into the executor."""
-        try:
-            return fn()
-        except Exception as exc:  # noqa: BLE001 - the node must keep running
-            self.service.reject("internal_error", 1, f"{what}: {exc!r}\n{traceback.format_exc()}", now_ns)
-            return None
-
-    def on_tracks(self, msg: Any, receive_ns: int) -> None:
-        """A ``tracks`` MarkerArray arrived at ``receive_ns`` (clock time)."""
-        namespaces = self.service.config.track_namespaces
-        self._guard("tracks", receive_ns, lambda: self.service.ingest_tracks(track_update_from_markers(msg, namespaces), receive_ns))
-
-    def prepare_map(self, msg: Any, receive_ns: int) -> Any:
-        """The slow half of :meth:`on_map`, safe off the executor thread (it changes no state).
-
-        Returns what :meth:`install_map` takes: the converted map, a :class:`BadMessage`, or None.
-        """
-
-        def convert() -> Any:
-            try:
-                grid = occupancy_map_from_grid(msg, self.service.config.occupied_threshold)
-            except BadMessage as exc:
-                return exc
-            return self.service.prepare_map(grid)
-
-        try:
-            return convert()
-        except Exception as exc:  # noqa: BLE001 - counted when installed
-            return RuntimeError(f"map: {exc!r}\n{traceback.format_exc()}")
-
-    def install_map(self, prepared: Any, receive_ns: int) -> None:
-        """The quick half of :meth:`on_map`: count a bad grid, or make the converted one current."""
-
-        def install() -> None:
-            if prepared is None:
-                return
-            if isinstance(prepared, BadMessage):
-                self.service.reject(prepared.reason, 1, str(prepared), receive_ns)
-            elif isinstance(prepared, Exception):
-                self.service.reject("internal_error", 1, str(prepared), receive_ns)
-            else:
-                self.service.install_map(prepared)
-
-        self._guard("map", receive_ns, install)
-
-    def on_map(self, msg: Any, receive_ns: int) -> None:
-        """A ``map`` OccupancyGrid arrived; bad grids are counted and skipped."""
-        self.install_map(self.prepare_map(msg, receive_ns), receive_ns)
-
-    def on_tick(self, tick_ns: int) -> tuple[TickResult, MarkerArray, PointCloud2] | None:
-        """The timer fired (``tick_ns``: its scheduled time): predict, build both outputs."""
-        start = time.perf_counter()
-
-        def run() -> tuple[TickResult, MarkerArray, PointCloud2]:
-            result = self.service.tick(tick_ns)
-            built = time.perf_counter()
-            out = result, predicted_paths_message(result, self.lifetime_ns), predicted_points_message(result, self.service.config)
-            self.tick_timings = {**self.service.tick_timings, "messages": time.perf_counter() - built}
-            return out
-
-        out = self._guard("tick", tick_ns, run)
-        self.service.record_latency(time.perf_counter() - start)
-        return out
-
-    def on_diagnostics(self, now_ns: int) -> DiagnosticArray:
-        """The health report; WARN when something new went wrong since the last report, or the service names a problem."""
-        health = self.service.health()
-        prev = self._reported
-        problems = list(health.problems)
-        if prev is not None and health.deadline_misses > prev.deadline_misses:
-            problems.append(f"{health.deadline_misses - prev.deadline_misses} deadline misses")
-        new_drops = {k: v - (prev.dropped.get(k, 0) if prev else 0) for k, v in health.dropped.items()}
-        problems += [f"{n} dropped ({k})" for k, n in new_drops.items() if n > 0]
-        if "not used" in health.map_state and not any("map" in p for p in problems):
-            problems.append(f"map {health.map_state}")
-        self._reported = health
-        return diagnostics_message(health, now_ns, self.name, "; ".join(problems))
 
 
 def _level(status: DiagnosticStatus) -> int:

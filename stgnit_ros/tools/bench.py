@@ -267,8 +267,8 @@ def make_service(model: str, model_path: Path, threads: int, radius: tuple[float
 def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_path: Path, radius: tuple[float, float] | None,
             density: float, seed: int = 0, min_tracks: int = 0) -> Row:
     """Time ``ticks`` timer ticks of one configuration (see the module docstring)."""
+    from stgnit_ros.ros.callbacks import PredictorCallbacks
     from stgnit_ros.ros.messages import occupancy_grid_message, track_markers_message
-    from stgnit_ros.ros.node import PredictorCallbacks
 
     torch.set_num_threads(threads)
     reset_peak_rss()
@@ -519,8 +519,8 @@ def radius_main(args: argparse.Namespace) -> int:
 def flood_row(model_path: Path, max_tracks: int, cap: int, junk: int, junk_hz: float, seconds: float, threads: int,
               seed: int = 0) -> dict[str, Any]:
     """One flood configuration (see the module docstring)."""
+    from stgnit_ros.ros.callbacks import PredictorCallbacks
     from stgnit_ros.ros.messages import track_markers_message
-    from stgnit_ros.ros.node import PredictorCallbacks
 
     torch.set_num_threads(threads)
     config = ServiceConfig(model_path=str(model_path), torch_threads=threads, max_tracks=max_tracks, max_predicted_tracks=cap)

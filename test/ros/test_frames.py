@@ -17,8 +17,8 @@ from stgnit_ros.core.health import WARN_THROTTLE_S
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.service import PredictionService, ServiceConfig
 from stgnit_ros.core.transforms import Transform2D, transform_grid
+from stgnit_ros.ros.callbacks import PredictorCallbacks
 from stgnit_ros.ros.messages import track_markers_message
-from stgnit_ros.ros.node import PredictorCallbacks
 from test.conftest import LogRecorder as Log
 
 NOW = 1_000_000_000_000

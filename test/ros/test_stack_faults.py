@@ -15,8 +15,8 @@ import pytest
 
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.core.service import PredictionService, ServiceConfig, TickResult, TrackUpdate
+from stgnit_ros.ros.callbacks import PredictorCallbacks
 from stgnit_ros.ros.messages import track_markers_message
-from stgnit_ros.ros.node import PredictorCallbacks
 from test.conftest import LogRecorder as Log
 from test.conftest import walking_scene
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from stgnit_ros.core.service import PredictionService, ServiceConfig, TickResult
+from stgnit_ros.ros.callbacks import PredictorCallbacks
 from stgnit_ros.ros.messages import track_markers_message
-from stgnit_ros.ros.node import PredictorCallbacks
 
 START = 2_000_000_000_000  # ns
 PERIOD = 400_000_000

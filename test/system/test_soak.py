@@ -23,7 +23,7 @@ from builtin_interfaces.msg import Time
 from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.core.service import PredictionService, ServiceConfig
-from stgnit_ros.ros.node import PredictorCallbacks
+from stgnit_ros.ros.callbacks import PredictorCallbacks
 
 START = 5_000_000_000_000
 TRACKER_DT = 100_000_000  # 10 Hz
