@@ -197,6 +197,8 @@ class PredictorNode(LifecycleNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_activity()
+        if self.map_worker is not None:
+            self.map_worker.cancel()  # a map converting now is not installed while inactive (re-received on activate)
         self.get_logger().info("inactive: not predicting")
         return super().on_deactivate(state)
 
