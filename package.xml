@@ -7,7 +7,8 @@
   <maintainer email="dev@stgnit-ros.invalid">stgnit_ros developers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- ROS (rosdep resolves these to ros-jazzy-* packages) -->
+  <!-- Every key below is listed with its source in test/data/rosdep_keys.yaml; test/unit/test_package_keys.py
+       checks that the two agree. ROS packages of the Jazzy distribution (rosdep resolves them to ros-jazzy-*). -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -19,28 +20,35 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>tf2_ros</exec_depend>
+  <!-- The Python module tf2_ros comes from tf2_ros_py (tf2_ros is the C++ package). Without it the node runs with
+       global_frame input only and says so: a warning at configure and WARN in /diagnostics. -->
+  <exec_depend>tf2_ros_py</exec_depend>
+  <!-- Optional: with bondpy the node forms Nav2's bond with its lifecycle manager (bond_heartbeat_period). -->
+  <exec_depend>bondpy</exec_depend>
+  <!-- The launch file: launch + launch_ros, and ros2launch for the `ros2 launch` command. -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
   <!-- rviz2 is not a dependency (a robot need not have a GUI): `ros2 launch ... rviz:=true` needs ros-jazzy-rviz2. -->
 
   <!-- Python (keys of rosdistro's rosdep/python.yaml) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-sklearn</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-tqdm</exec_depend>
-  <!-- torch: rosdep has no system-package key for it on Ubuntu. python3-pytorch-pip is the current key (the legacy
-       python-pytorch-pip is the one rosdistro marks end-of-life, migrate_eol_2025_04_30); it installs the pip
-       package torch. Ubuntu 24.04 refuses pip into the system Python (PEP 668): skip this key in rosdep and install
-       torch into the environment that builds the workspace, or let rosdep's pip through with
-       PIP_BREAK_SYSTEM_PACKAGES=1 (README, section "The node", has both commands). Unpinned, pip picks a multi-GB
-       CUDA build: requirements.txt pins the CPU build the project is tested with. -->
-  <exec_depend>python3-pytorch-pip</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>  <!-- stgnit-replay's figure, the training figures -->
+  <exec_depend>python3-tqdm</exec_depend>        <!-- stgnit-train, stgnit-eval -->
+  <!-- rosbags: the installed stgnit-replay and stgnit-convert read and write bags with it. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- torch: python3-torch is the system package (Ubuntu 24.04 ships an older torch than the 2.13 CPU build in
+       requirements.txt that the project is tested with; python3-pytorch-pip is an end-of-life key in rosdistro).
+       The tested recipe (docs/node.md, "Bringup in a Nav2 robot") skips this key and installs the pinned torch into
+       a virtual environment with the system's ROS packages visible. -->
+  <exec_depend>python3-torch</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <!-- scikit-learn: only test/unit/test_ordering.py compares the DBSCAN ordering with it. -->
+  <test_depend>python3-sklearn</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
