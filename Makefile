@@ -19,6 +19,22 @@ $(STAMP): requirements.txt requirements-sim.txt setup.py
 	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
+# The typed output's interface package stgnit_msgs (stgnit_msgs/), built with colcon in the venv from the package
+# index's wheels (requirements-msgs.txt) and put on the venv's path (a .pth file); docs/node.md "Typed output".
+MSGS_INSTALL := $(VENV)/stgnit_msgs
+MSGS_STAMP := $(MSGS_INSTALL)/.built
+.PHONY: msgs
+setup: $(MSGS_STAMP)
+msgs: $(MSGS_STAMP)
+$(MSGS_STAMP): $(STAMP) requirements-msgs.txt stgnit_msgs/package.xml stgnit_msgs/CMakeLists.txt $(wildcard stgnit_msgs/msg/*.msg)
+	$(PY) -m pip install --quiet -r requirements-msgs.txt
+	rm -rf build/stgnit_msgs $(MSGS_INSTALL)
+	PATH="$(abspath $(VENV))/bin:$$PATH" CMAKE_PREFIX_PATH="$(abspath $(VENV))" AMENT_PREFIX_PATH="$(abspath $(VENV))" \
+	  $(VENV)/bin/colcon --log-base build/stgnit_msgs/log build --base-paths stgnit_msgs --build-base build/stgnit_msgs \
+	  --install-base $(MSGS_INSTALL) --cmake-args -DPython3_EXECUTABLE="$(abspath $(PY))"
+	$(PY) -c 'import sys, sysconfig, pathlib; v = f"python{sys.version_info[0]}.{sys.version_info[1]}"; pathlib.Path(sysconfig.get_paths()["purelib"], "stgnit_msgs.pth").write_text(str(pathlib.Path("$(MSGS_INSTALL)", "stgnit_msgs", "lib", v, "site-packages").resolve()) + "\n")'
+	touch $(MSGS_STAMP)
+
 # Main job: replay a bundled bag (a simulated egocentric scene with occlusion gaps)
 # through the node with the shipped default model; summary on stdout, figure + output bag in $(OUT)/demo.
 DEMO_BAG ?= bags/sim_doorway
