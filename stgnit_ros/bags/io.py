@@ -32,6 +32,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from stgnit_ros.bags.mcap_stream import read_mcap_stream
 from stgnit_ros.core.obstacles import OccupancyMap
+from stgnit_ros.core.tf_buffer import TfBuffer
 from stgnit_ros.ros.messages import (
     clock_message,
     occupancy_grid_message,
@@ -397,8 +398,7 @@ def _read_mcap_stream(files: list[Path], wanted: set[str] | None) -> _Read:
             if decoders[m.topic] is not None:
                 _decode(out, m.topic, m.msgtype, m.log_time_ns, m.data, decoders[m.topic])
         if not found.complete:
-            share = found.bytes_read / found.size if found.size else 0.0
-            out.truncated = f"{file.name}: {found.problem}; read up to the last whole message ({share:.0%} of the file in whole records)"
+            out.truncated = f"{file.name}: {found.problem}; read up to the last whole message before it"
             break  # a later file of a split bag would leave a hole
     return out
 
@@ -510,3 +510,36 @@ def bag_grid(bag: Bag, occupied_threshold: int = 65) -> OccupancyMap | None:
     """The last ``/map`` of the bag, or None."""
     maps = bag.on(MAP_TOPIC)
     return occupancy_map_from_grid(maps[-1].message, occupied_threshold) if maps else None
+
+
+TF_TOPIC = "/tf"
+TF_STATIC_TOPIC = "/tf_static"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+
+
+def feed_tf(buffer: TfBuffer, msg: Any, static: bool = False) -> int:
+    """Add the transforms of one ``tf2_msgs/TFMessage`` (rclpy or rosbags) to ``buffer``; returns how many it took
+    (the rest, unusable, are counted in ``buffer.rejected``)."""
+    taken = 0
+    for ts in msg.transforms:
+        t, q = ts.transform.translation, ts.transform.rotation
+        stamp = int(ts.header.stamp.sec) * 1_000_000_000 + int(ts.header.stamp.nanosec)
+        taken += buffer.set_transform(str(ts.header.frame_id), str(ts.child_frame_id), stamp, (t.x, t.y, t.z),
+                                      (q.x, q.y, q.z, q.w), static=static)
+    return taken
+
+
+def tf_message(transforms: Iterable[tuple[int, str, str, tuple[float, float, float], tuple[float, float, float, float]]]) -> Any:
+    """A ``tf2_msgs/TFMessage`` (rosbags dataclass, for :func:`write_messages`) of
+    ``(stamp_ns, parent, child, translation xyz, rotation xyzw)`` transforms."""
+    types = _typestore().types
+    header, time = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    vector, quaternion = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
+    stamped, transform = types["geometry_msgs/msg/TransformStamped"], types["geometry_msgs/msg/Transform"]
+    out = []
+    for stamp, parent, child, (x, y, z), (qx, qy, qz, qw) in transforms:
+        when = time(sec=int(stamp) // 1_000_000_000, nanosec=int(stamp) % 1_000_000_000)
+        pose = transform(translation=vector(x=float(x), y=float(y), z=float(z)),
+                         rotation=quaternion(x=float(qx), y=float(qy), z=float(qz), w=float(qw)))
+        out.append(stamped(header=header(stamp=when, frame_id=parent), child_frame_id=child, transform=pose))
+    return types[TF_MESSAGE](transforms=out)

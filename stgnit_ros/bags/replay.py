@@ -30,12 +30,27 @@ from typing import Any
 
 import numpy as np
 
-from stgnit_ros.bags.io import MAP_TOPIC, TRACKS_GT_TOPIC, TRACKS_TOPIC, Bag, read_bag, write_messages
+from stgnit_ros.bags.io import (
+    MAP_TOPIC,
+    MARKER_ARRAY,
+    OCCUPANCY_GRID,
+    TF_MESSAGE,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
+    TRACKS_GT_TOPIC,
+    TRACKS_TOPIC,
+    Bag,
+    BagError,
+    feed_tf,
+    read_bag,
+    write_messages,
+)
 from stgnit_ros.config import T_PRED
 from stgnit_ros.core.baselines import cvm, cvm_fan
 from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.core.service import LogFn, PredictionService, ServiceConfig, TickResult, step_ns
+from stgnit_ros.core.tf_buffer import TfBuffer
 from stgnit_ros.ros.callbacks import DIAGNOSTICS_PERIOD_S, NODE_NAME, PredictorCallbacks
 from stgnit_ros.ros.messages import track_update_from_markers
 
@@ -67,6 +82,12 @@ class ReplayResult:
     #: likely path alone (ADE_1 / FDE_1) on them.
     baselines: dict[str, ErrorTally] = field(default_factory=dict)
     cvm3_angle_deg: float = CVM3_ANGLE_DEG
+    #: How much of the bag was read (messages, seconds, last stamp), and why only part of it ("" = all).
+    extent: str = ""
+    truncated: str = ""
+    #: Transforms taken from ``/tf`` (dynamic) and ``/tf_static``; lookups the buffer could not answer, by reason.
+    transforms: dict[str, int] = field(default_factory=dict)
+    tf_misses: dict[str, int] = field(default_factory=dict)
 
     @property
     def predictions(self) -> int:
@@ -163,6 +184,24 @@ def _from_tick_t0(predict: Any, history: np.ndarray, shift: np.ndarray | None) -
     return np.take_along_axis(long, steps[None, :, :, None], axis=1)
 
 
+def check_topics(bag: Bag, tracks_topic: str, map_topic: str, tf_topics: tuple[str, ...]) -> None:
+    """:class:`BagError` (one line naming the bag) unless ``tracks_topic`` holds readable MarkerArrays and the map and
+    tf topics, where present, have their types."""
+    listed = ", ".join(f"{t} ({ty})" for t, ty in sorted(bag.topics.items())) or "none"
+    if not bag.topics:
+        raise BagError(f"{bag.path}: empty bag (no topics, no messages)")
+    if tracks_topic not in bag.topics:
+        raise BagError(f"{bag.path}: no {tracks_topic} messages; its topics: {listed} (--tracks-topic picks another)")
+    expected = {tracks_topic: MARKER_ARRAY, map_topic: OCCUPANCY_GRID, **{t: TF_MESSAGE for t in tf_topics}}
+    for topic, want in expected.items():
+        if topic in bag.topics and bag.topics[topic] != want:
+            raise BagError(f"{bag.path}: {topic} is {bag.topics[topic]}, expected {want}")
+    if not bag.on(tracks_topic):
+        why = f" ({bag.undecodable[tracks_topic]} not decodable as {MARKER_ARRAY})" if bag.undecodable.get(tracks_topic) else ""
+        read = f"read {bag.extent()}: " if bag.truncated else ""
+        raise BagError(f"{bag.path}: {read}no {tracks_topic} messages{why}; its topics: {listed}")
+
+
 def replay(
     bag_path: Path | str,
     config: ServiceConfig,
@@ -171,14 +210,28 @@ def replay(
     tracks_topic: str = TRACKS_TOPIC,
     map_topic: str = MAP_TOPIC,
     cvm3_angle_deg: float = CVM3_ANGLE_DEG,
+    tf_topic: str = TF_TOPIC,
+    tf_static_topic: str = TF_STATIC_TOPIC,
 ) -> ReplayResult:
-    """Replay ``bag_path`` through the node's callbacks; write the published messages to ``out``."""
-    bag = read_bag(bag_path)
+    """Replay ``bag_path`` through the node's callbacks; write the published messages to ``out``.
+
+    Transforms come from the bag's ``tf_topic`` and ``tf_static_topic`` into a :class:`TfBuffer`, fed in log-time
+    order as the node's tf listener would be: each detection is transformed into ``global_frame`` at its own stamp
+    (interpolated, no extrapolation beyond the buffer's tolerance), and a detection without a transform is
+    counted (``no_transform``; the buffer's ``tf_misses`` say why). A cut-off bag is replayed up to its last
+    whole message: ticks strictly before it, so they saw what the whole bag's ticks saw.
+
+    Raises:
+        BagError: the bag is missing, unreadable or has nothing usable (one line naming it).
+    """
+    bag = read_bag(bag_path, topics={tracks_topic, map_topic, TRACKS_GT_TOPIC, tf_topic, tf_static_topic})
+    check_topics(bag, tracks_topic, map_topic, (tf_topic, tf_static_topic))
     tracks = bag.on(tracks_topic)
-    if not tracks:
-        raise ValueError(f"{bag_path} has no {tracks_topic} messages (topics: {sorted(bag.topics)})")
     service = PredictionService.from_config(config, log=log)
     callbacks = PredictorCallbacks(service, NODE_NAME)
+    frames = TfBuffer()
+    service.set_frame_lookup(frames)
+    transforms = {"dynamic": 0, "static": 0}
     period = config.period_ns
     next_tick = tracks[0].log_time_ns + round(config.tick_delay_s * 1e9)
     next_diag = tracks[0].log_time_ns
@@ -204,21 +257,41 @@ def replay(
             callbacks.on_tracks(m.message, m.log_time_ns)
         elif m.topic == map_topic:
             callbacks.on_map(m.message, m.log_time_ns)
-    run_timers(bag.messages[-1].log_time_ns)
+        elif m.topic in (tf_topic, tf_static_topic):
+            static = m.topic == tf_static_topic
+            transforms["static" if static else "dynamic"] += feed_tf(frames, m.message, static)
+    # a cut-off bag may have lost messages logged at its last time: its ticks end strictly before it
+    run_timers(bag.messages[-1].log_time_ns - (1 if bag.truncated else 0))
+    if frames.rejected:
+        transforms["rejected"] = frames.rejected
     if out is not None:
         write_messages(out, published, {"source": f"stgnit-replay {Path(bag_path).name}"})
     k = min(SCORE_K, config.num_modes)
     truth = GroundTruth(bag) if bag.on(TRACKS_GT_TOPIC) else None
     tallies = score(ticks, truth, k, cvm3_angle_deg) if truth is not None else {}
     return ReplayResult(ticks, tallies.get("model", ErrorTally()), k, service.map, truth, bag.messages[0].log_time_ns, published,
-                        dict(service.dropped), {n: tallies[n] for n in ("top1", *BASELINES) if n in tallies}, cvm3_angle_deg)
+                        dict(service.dropped), {n: tallies[n] for n in ("top1", *BASELINES) if n in tallies}, cvm3_angle_deg,
+                        bag.extent(), bag.truncated, transforms, dict(frames.misses))
+
+
+def ratio(value: float, baseline: float) -> str:
+    """``value / baseline`` as ``"0.93 x"``, or why there is none (a baseline error of 0 or no figure)."""
+    if not (np.isfinite(value) and np.isfinite(baseline)):
+        return "n/a"
+    if baseline == 0.0:
+        return "n/a (baseline error 0)" if value else "1.00 x (both 0)"
+    return f"{value / baseline:.2f} x"
 
 
 def summary(result: ReplayResult, bag_name: str) -> str:
     """A few lines for the terminal."""
     with_obstacles = sum(1 for t in result.ticks if len(t.obstacles))
     map_text = "no map" if result.grid is None else f"map {result.grid.occupied.shape[1]}x{result.grid.occupied.shape[0]} cells"
-    lines = [
+    lines = []
+    if result.truncated:
+        lines.append(f"WARNING: {bag_name} is truncated ({result.truncated}); replayed its readable part only")
+    lines += [
+        f"read {result.extent}" + (f"; transforms: {result.transforms}" if any(result.transforms.values()) else ""),
         f"replayed {bag_name}: {len(result.ticks)} ticks, {result.predictions} predictions "
         f"({result.predictions_incomplete} with incomplete histories) and {result.fallbacks} fallback paths; {map_text}, "
         f"obstacle nodes used at {with_obstacles} ticks",
@@ -234,7 +307,7 @@ def summary(result: ReplayResult, bag_name: str) -> str:
             lines.append(
                 f"same {t.n} predictions: constant velocity ADE = {cv.ade:.3f} m, FDE = {cv.fde:.3f} m; "
                 f"CVM-3 (+-{result.cvm3_angle_deg:g} deg) minADE_{result.k} = {fan.ade:.3f} m, minFDE_{result.k} = {fan.fde:.3f} m; "
-                f"model / CVM-3 = {t.ade / fan.ade:.2f} x ADE, {t.fde / fan.fde:.2f} x FDE"
+                f"model / CVM-3 = {ratio(t.ade, fan.ade)} ADE, {ratio(t.fde, fan.fde)} FDE"
             )
             top = result.baselines.get("top1", ErrorTally())
             if any(r.guess_first for r in result.ticks):
@@ -244,11 +317,13 @@ def summary(result: ReplayResult, bag_name: str) -> str:
             else:
                 ranking = "first (the modes are unranked)"
             lines.append(f"the model's {ranking} path alone: ADE_1 = {top.ade:.3f} m, FDE_1 = {top.fde:.3f} m "
-                         f"({top.ade / cv.ade:.2f} x constant velocity's ADE)")
+                         f"({ratio(top.ade, cv.ade)} constant velocity's ADE)")
     else:
         lines.append("no /tracks_gt in the bag: not scored")
     if result.dropped:
         lines.append(f"dropped input: {result.dropped}")
+    if result.tf_misses:
+        lines.append(f"transform lookups that missed (detections not used): {result.tf_misses}")
     return "\n".join(lines)
 
 
@@ -315,7 +390,7 @@ def _draw_tick(ax: Any, tick: TickResult, truth: GroundTruth | None) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="stgnit-replay", description=__doc__.split("\n\n")[0])
-    parser.add_argument("bag", type=Path, help="rosbag2 MCAP bag (directory or .mcap file)")
+    parser.add_argument("bag", type=Path, help="rosbag2 bag directory (MCAP or sqlite3), .mcap file, or ROS 1 .bag")
     parser.add_argument("--out", type=Path, help="write what the node published here (.mcap file or bag directory)")
     parser.add_argument("--json", type=Path, help="write the figures here (JSON: the model's, ade1/fde1, cv, cvm3)")
     parser.add_argument("--png", type=Path, help="draw the busiest tick: histories, gaps, predictions, obstacles")
@@ -324,6 +399,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", help="torch device (overrides the params file)")
     parser.add_argument("--tracks-topic", default=TRACKS_TOPIC)
     parser.add_argument("--map-topic", default=MAP_TOPIC)
+    parser.add_argument("--tf-topic", default=TF_TOPIC, help="tf2_msgs/TFMessage topic of the dynamic transforms")
+    parser.add_argument("--tf-static-topic", default=TF_STATIC_TOPIC, help="tf2_msgs/TFMessage topic of the static transforms")
     parser.add_argument("--cvm3-angle-deg", type=float, default=CVM3_ANGLE_DEG,
                         help=f"fan angle of the CVM-3 baseline (default {CVM3_ANGLE_DEG:g}, fitted on ETH/UCY)")
     args = parser.parse_args(argv)
@@ -333,10 +410,12 @@ def main(argv: list[str] | None = None) -> int:
         overrides = {"model_path": args.model_path, "device": args.device}
         config = replace(config, **{k: v for k, v in overrides.items() if v is not None})
         result = replay(args.bag, config, args.out, tracks_topic=args.tracks_topic, map_topic=args.map_topic,
-                        cvm3_angle_deg=args.cvm3_angle_deg)
-    except (ValueError, FileNotFoundError, FileExistsError, RuntimeError) as exc:
-        print(f"stgnit-replay: {exc}", file=sys.stderr)
-        return 1
+                        cvm3_angle_deg=args.cvm3_angle_deg, tf_topic=args.tf_topic, tf_static_topic=args.tf_static_topic)
+    except (ValueError, OSError, RuntimeError, KeyError) as exc:  # BagError among them: one line, no traceback
+        print(f"stgnit-replay: error: {' '.join(str(exc).split()) or type(exc).__name__}", file=sys.stderr)
+        return 2
+    if result.truncated:
+        print(f"stgnit-replay: warning: {args.bag} is truncated ({result.truncated}); replayed {result.extent}", file=sys.stderr)
     print(summary(result, args.bag.name))
     if args.json:
         args.json.write_text(json.dumps(result.figures()) + "\n")
