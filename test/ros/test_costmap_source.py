@@ -44,7 +44,7 @@ def spin_until(executor: SingleThreadedExecutor, done: Callable[[], bool], timeo
 
 def test_cloud_reaches_a_nav2_style_subscriber_and_follows_live_shaping(tiny_checkpoint: Path) -> None:
     predictor = PredictorNode(parameter_overrides=[Parameter("model_path", value=str(tiny_checkpoint))])
-    costmap = Node("stgnit_test_costmap")
+    costmap = Node("stgnit_test_costmap", namespace=predictor.get_namespace())
     executor = SingleThreadedExecutor()
     executor.add_node(predictor)
     executor.add_node(costmap)

@@ -20,8 +20,9 @@ pytestmark = pytest.mark.usefixtures("rclpy_context")
 class Manager:
     """A lifecycle manager in miniature: a client node calling the predictor's lifecycle services."""
 
-    def __init__(self, harness: Harness, name: str = "/stgnit_predictor") -> None:
+    def __init__(self, harness: Harness, name: str | None = None) -> None:
         self.harness = harness
+        name = harness.service_prefix if name is None else name
         self.change = harness.node.create_client(ChangeState, f"{name}/change_state")
         self.get = harness.node.create_client(GetState, f"{name}/get_state")
         assert spin_until(harness.executor, lambda: self.change.service_is_ready() and self.get.service_is_ready(), 10.0)
@@ -80,7 +81,8 @@ def test_lifecycle_transitions_over_dds(small_checkpoint: Path) -> None:
         assert manager.transition(Transition.TRANSITION_CLEANUP)
         assert manager.state() == "unconfigured"
         assert predictor.service is None and predictor.paths_pub is None
-        assert {p.topic_name for p in predictor.publishers} & {"/predicted_paths", "/predicted_points"} == set()
+        ns = predictor.get_namespace()
+        assert {p.topic_name for p in predictor.publishers} & {f"{ns}/predicted_paths", f"{ns}/predicted_points"} == set()
 
         assert manager.transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
         assert manager.state() == "finalized"

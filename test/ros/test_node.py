@@ -64,10 +64,16 @@ def walkers(t_s: float, ids: list[int]) -> np.ndarray:
 
 
 class Harness:
-    """A test node around one predictor: publishes tracks and a map, records the outputs."""
+    """A test node around one predictor: publishes tracks and a map, records the outputs.
+
+    The harness node lives in the predictor's namespace (each test's own, ``test/ros/conftest.py``), so the relative
+    topic names meet; :attr:`service_prefix` is where the predictor's services are.
+    """
 
     def __init__(self, predictor: PredictorNode, prefix: str = "") -> None:
-        self.node = Node("stgnit_test_harness")
+        self.node = Node("stgnit_test_harness", namespace=predictor.get_namespace())
+        #: ``/<namespace>/stgnit_predictor``: prefix of the predictor's parameter and lifecycle services.
+        self.service_prefix = predictor.get_fully_qualified_name()
         self.predictor = predictor
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(predictor)
@@ -108,7 +114,7 @@ def tracker(harness: Harness) -> Callable[[], None]:
 
     return publish
 
-def test_parameters_are_declared_with_descriptions_ranges_and_defaults(small_checkpoint: Path) -> None:
+def test_parameters_are_declared_with_descriptions_ranges_and_defaults(small_checkpoint: Path, isolated_predictor_namespace: str) -> None:
     node = PredictorNode(parameter_overrides=model_override(small_checkpoint))
     try:
         defaults = ServiceConfig(model_path=str(small_checkpoint))
@@ -123,6 +129,7 @@ def test_parameters_are_declared_with_descriptions_ranges_and_defaults(small_che
                 assert (desc.integer_range[0].from_value, desc.integer_range[0].to_value) == f.metadata["range"]
         assert node.service.config == defaults
         assert node.get_name() == "stgnit_predictor"
+        assert node.get_namespace() == isolated_predictor_namespace != "/"  # this test's own (test/ros/conftest.py)
     finally:
         node.destroy_node()
 

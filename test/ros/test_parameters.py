@@ -27,7 +27,7 @@ class ParamClient:
 
     def __init__(self, harness: Harness) -> None:
         self.harness = harness
-        self.client = harness.node.create_client(SetParameters, "/stgnit_predictor/set_parameters")
+        self.client = harness.node.create_client(SetParameters, f"{harness.service_prefix}/set_parameters")
         assert spin_until(harness.executor, self.client.service_is_ready, 10.0)
 
     def set(self, name: str, value, every=None):

@@ -21,7 +21,7 @@ pytestmark = pytest.mark.usefixtures("rclpy_context")
 
 def test_messages_lost_before_the_callback_are_counted(small_checkpoint: Path) -> None:
     predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint))
-    feeder = Node("stgnit_qos_feeder")
+    feeder = Node("stgnit_qos_feeder", namespace=predictor.get_namespace())
     executor = SingleThreadedExecutor()
     executor.add_node(predictor)
     executor.add_node(feeder)

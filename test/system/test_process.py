@@ -84,8 +84,8 @@ def test_a_second_node_with_the_same_name_is_warned_about() -> None:
         second = PredictorNode(parameter_overrides=no_start)
         executor.add_node(second)
         assert spin_until(executor, lambda: second.duplicate_name != "", 5.0)
-        assert "2 nodes named /stgnit_predictor" in second.duplicate_name
-        warned = "2 nodes named /stgnit_predictor"
+        warned = f"2 nodes named {first.get_fully_qualified_name()}"  # this test's namespace (test/ros/conftest.py)
+        assert warned in second.duplicate_name
         assert spin_until(executor, lambda: any(
             d.status[0].level == DiagnosticStatus.WARN and warned in d.status[0].message for d in diagnostics), 3.0)
     finally:
