@@ -25,7 +25,7 @@ import torch
 from stgnit_ros.core.baselines import cvm
 from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.data.eth_ucy import CONDITIONS, SCENES, windows
-from stgnit_ros.tools.evaluate import _stgnit_predictions, scene_recordings
+from stgnit_ros.learn.evaluation import scene_recordings, stgnit_predictions
 
 ALPHAS = np.round(np.arange(0.0, 1.5001, 0.05), 3)
 
@@ -39,7 +39,7 @@ def scene_curves(weights: Path, scene: str, data_root: Path) -> dict[str, dict[s
     for cond in CONDITIONS:
         ws = [w for r in recs for w in windows(r, cond)]
         ade, fde, n = np.zeros(len(ALPHAS)), np.zeros(len(ALPHAS)), 0
-        for w, pr in zip(ws, _stgnit_predictions(predictor, ws, use_obstacles=True)):
+        for w, pr in zip(ws, stgnit_predictions(predictor, ws, use_obstacles=True)):
             m = w.scored
             if not m.any():
                 continue

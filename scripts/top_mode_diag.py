@@ -18,7 +18,7 @@ import torch
 from stgnit_ros.core.baselines import cvm
 from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.data.eth_ucy import load_test_recordings, windows
-from stgnit_ros.tools.evaluate import _stgnit_predictions
+from stgnit_ros.learn.evaluation import stgnit_predictions
 
 torch.set_num_threads(1)
 
@@ -28,7 +28,7 @@ def main() -> None:
     predictor = TwoPassPredictor.load(weights)
     ws = [w for r in load_test_recordings(Path("../shared/data"), scene) for w in windows(r, "p")]
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("top", "oracle", "mean", "mbr", "cv", "mode_near_cv")}
-    for w, pr in zip(ws, _stgnit_predictions(predictor, ws, True)):
+    for w, pr in zip(ws, stgnit_predictions(predictor, ws, True)):
         m = w.scored
         if not m.any():
             continue

@@ -7,7 +7,7 @@ Usage::
 
 Times ``--steps`` optimiser steps of global batches of 16 scenes (after ``--warmup`` steps and
 after the scene graphs of those batches are cached, as from the second epoch on): the two-pass
-batch, augmentation, forward, backward and step, exactly as ``tools/train.py`` runs them. Prints
+batch, augmentation, forward, backward and step, exactly as ``learn/training.py`` runs them. Prints
 one JSON line (rank 0) with samples/s over all processes.
 """
 
@@ -20,10 +20,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.nn.parallel import DistributedDataParallel as DDP
 
 from stgnit_ros.core.model import STGNIT
 from stgnit_ros.data.samples import TrainingSamples
-from stgnit_ros.tools.train import DDP, Parallel, _windows, batch_loss, load_config, training_recordings
+from stgnit_ros.learn.parallel import Parallel
+from stgnit_ros.learn.recipe import load_config
+from stgnit_ros.learn.training import batch_loss, training_recordings, training_windows
 
 
 def main() -> None:
@@ -41,7 +44,7 @@ def main() -> None:
     torch.manual_seed(0)
     cfg, tcfg = load_config(Path("config/train.yaml"), args.overrides)
     recs = training_recordings(args.dataset, args.data_root, args.scene, "train", Path("runs/sim_cache"))
-    samples = TrainingSamples(_windows(recs, tcfg.mode, tcfg.sim_window_stride, tcfg.sim_sensor_view), cfg.ordering, cfg.obstacles)
+    samples = TrainingSamples(training_windows(recs, tcfg.mode, tcfg.sim_window_stride, tcfg.sim_sensor_view), cfg.ordering, cfg.obstacles)
     rng = np.random.default_rng(0)
     order = rng.permutation(len(samples))
     total = args.warmup + args.steps

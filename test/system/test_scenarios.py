@@ -14,7 +14,8 @@ import pytest
 
 from stgnit_ros.core.baselines import cvm
 from stgnit_ros.core.predictor import TwoPassPredictor
-from stgnit_ros.tools.scenarios import blocked_shares, column_scene, main, scenarios, wall_scene
+from stgnit_ros.learn.scenarios import blocked_shares, column_scene, scenarios, wall_scene
+from stgnit_ros.tools.scenarios import main
 from stgnit_ros.weights import default_model_path
 
 

@@ -4,7 +4,9 @@ import json
 
 import torch
 
+from stgnit_ros.bench.latency import MODELS as BENCH_MODELS
 from stgnit_ros.core.predictor import TwoPassPredictor
+from stgnit_ros.learn.recipe import load_config
 from stgnit_ros.tools import bench, evaluate, train
 
 
@@ -76,10 +78,10 @@ def test_train_then_eval_on_a_subset(data_root, tmp_path, capsys):
 
 
 def test_config_overrides_are_checked(tmp_path):
-    cfg, tcfg = train.load_config(None, ["model.use_codes=false", "train.lr=0.01"])
+    cfg, tcfg = load_config(None, ["model.use_codes=false", "train.lr=0.01"])
     assert cfg.model.use_codes is False and tcfg.lr == 0.01
     try:
-        train.load_config(None, ["model.nope=1"])
+        load_config(None, ["model.nope=1"])
     except ValueError as err:
         assert "nope" in str(err)
     else:
@@ -95,7 +97,7 @@ def test_bench_writes_the_rows_it_prints(small_checkpoint, tmp_path, capsys):
     keys = {"model", "n", "map", "threads", "p50_ms", "p99_ms", "peak_rss_mb"}
     assert all(set(r) == keys for r in rows)
     # Every model at every size, with and without the map; positive latencies and memory.
-    assert {(r["model"], r["n"], r["map"]) for r in rows} == {(m, n, mp) for m in bench.MODELS for n in (10, 50) for mp in (False, True)}
+    assert {(r["model"], r["n"], r["map"]) for r in rows} == {(m, n, mp) for m in BENCH_MODELS for n in (10, 50) for mp in (False, True)}
     assert all(0 < r["p50_ms"] <= r["p99_ms"] and r["peak_rss_mb"] > 0 for r in rows)
     shares = [d["shares"] for d in json.loads(details.read_text())["rows"] if d["model"] == "stgnit" and d["map"]]
     assert all(s["pass2"] > 0 and abs(sum(s.values()) - 1) < 0.05 for s in shares)  # the second pass ran with the map

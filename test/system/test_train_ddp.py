@@ -1,5 +1,5 @@
 """Data-parallel training (DDP, gloo on CPU): two processes, each on its share of every global batch, stay in
-step with one process on the whole batch (``stgnit_ros.tools.train.batch_loss`` and ``Parallel``)."""
+step with one process on the whole batch (``stgnit_ros.learn.training.batch_loss`` and ``stgnit_ros.learn.parallel.Parallel``)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,8 @@ from stgnit_ros.core.model import STGNIT
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.data.eth_ucy import Window
 from stgnit_ros.data.samples import TrainingSamples, two_pass_scenes
-from stgnit_ros.tools.train import Parallel, batch_loss
+from stgnit_ros.learn.parallel import Parallel
+from stgnit_ros.learn.training import batch_loss
 from test.conftest import walking_scene
 
 #: Global batch of each optimiser step: 7 does not divide between 2 processes (shares of 4 and 3).

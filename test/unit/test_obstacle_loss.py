@@ -10,7 +10,7 @@ from stgnit_ros.config import ModelConfig
 from stgnit_ros.core.graph import GraphBatch
 from stgnit_ros.core.model import STGNIT, obstacle_penetration, stgnit_loss
 from stgnit_ros.data.eth_ucy import Recording, windows
-from stgnit_ros.tools.train import _windows
+from stgnit_ros.learn.training import training_windows
 from test.unit.test_network import _batch
 
 ANCHORED_MODEL = ModelConfig(guess_mode=1, velocity_prior=True)
@@ -107,9 +107,9 @@ def test_sensor_view_adds_the_simulated_windows_under_p_c() -> None:
     sim = Recording("sim_columns_1", pos, np.arange(n), 0, removed, None)
     real = Recording("hotel", pos, np.arange(n), 0, removed, None)
     p, pc = windows(sim, "p"), windows(sim, "p-c")
-    got = _windows([sim, real], "p", sim_stride=2, sim_sensor_view=True)
+    got = training_windows([sim, real], "p", sim_stride=2, sim_sensor_view=True)
     assert len(got) == len(p[::2]) + len(pc[::2]) + len(windows(real, "p"))
     sensor = [w for w in got if w.recording == "sim_columns_1"][len(p[::2]):]
     assert all(np.array_equal(a.history, b.history, equal_nan=True) for a, b in zip(sensor, pc[::2]))
     assert any(np.isnan(w.history).any() for w in sensor)
-    assert len(_windows([sim, real], "p", sim_stride=2)) == len(p[::2]) + len(windows(real, "p"))
+    assert len(training_windows([sim, real], "p", sim_stride=2)) == len(p[::2]) + len(windows(real, "p"))

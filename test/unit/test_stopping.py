@@ -8,7 +8,7 @@ from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.predictor import TwoPassPredictor, stopped
 from stgnit_ros.core.stopping import stop_at_obstacles
 from stgnit_ros.core.transforms import Transform2D
-from stgnit_ros.tools.scenarios import wall_scene
+from stgnit_ros.learn.scenarios import wall_scene
 from stgnit_ros.weights import default_model_path
 
 

@@ -1,0 +1,281 @@
+"""``stgnit-bench`` (the default command): how long the predictor node's timer tick takes.
+
+Latency (the default command)::
+
+    stgnit-bench                                  # 200 ticks per row, every row; prints the table
+    stgnit-bench --ticks 20 --n 50,200 --threads 1  # a quick look
+
+One row = one (model, pedestrians, map, torch threads): a synthetic crowd of
+``n`` walkers (density ``--density``, 10 Hz tracker with whole-step occlusion
+gaps) is fed through the node's own callbacks (``PredictorCallbacks``, real
+``MarkerArray`` / ``OccupancyGrid`` messages) in simulated time, and each timer
+tick is timed end to end: buffers -> both passes -> both output messages built.
+Models: ``stgnit`` (two passes, the node's default settings), ``stgnit_first_pass``
+(``use_obstacles`` off) and ``cvm`` (the constant-velocity baseline, one mode,
+behind the same service). With ``map`` a grid of pillars and walls is sent
+first (the header reports how many occupied cells lie near the first-pass
+paths). Peak RSS is the process's peak resident memory during the row
+(``VmHWM``, reset per row). Writes ``bench-results.json`` (the rows) and
+``bench-details.json`` (the rows plus model-only latency and the share of each
+stage).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from stgnit_ros.bench.crowd import Crowd, cells_near, crowd_map
+from stgnit_ros.bench.cvm import CVMPredictor
+from stgnit_ros.bench.machine import machine_header, peak_rss_mb, reset_peak_rss
+from stgnit_ros.config import STEP_S, ModelConfig, StgnitConfig
+from stgnit_ros.core.predictor import save_checkpoint
+from stgnit_ros.core.service import PredictionService, ServiceConfig, freeze_startup_heap
+
+MODELS = ("stgnit", "stgnit_first_pass", "cvm")
+STAGES = ("buffers", "graph", "dbscan", "pass1", "obstacles", "pass2", "messages")
+TRACKER_HZ = 10.0
+#: Ticks run before timing starts: the histories fill (8 steps) and caches warm up.
+WARMUP_TICKS = 10
+
+
+@dataclass
+class Row:
+    model: str
+    n: int
+    map: bool
+    threads: int
+    p50_ms: float
+    p99_ms: float
+    peak_rss_mb: float
+    model_p50_ms: float
+    shares: dict[str, float]
+    stage_p50_ms: dict[str, float]
+    ingest_p50_ms: float
+    obstacle_nodes: float
+    cells_near_paths: int
+    edge_radius: float
+    obstacle_edge_radius: float
+    edge_radius_min_tracks: int
+    ticks: int
+
+    def result(self) -> dict[str, Any]:
+        """The ``bench-results.json`` row."""
+        return {"model": self.model, "n": self.n, "map": self.map, "threads": self.threads,
+                "p50_ms": round(self.p50_ms, 3), "p99_ms": round(self.p99_ms, 3), "peak_rss_mb": round(self.peak_rss_mb, 1)}
+
+
+def make_service(model: str, model_path: Path, threads: int, radius: tuple[float, float] | None, min_tracks: int = 0) -> PredictionService:
+    """A service as the node builds it, for one benchmark model.
+
+    ``radius``: edge radii (pedestrians, obstacles) applied from ``min_tracks`` tracks on; None = the node's defaults.
+    """
+    config = ServiceConfig(model_path=str(model_path), torch_threads=threads, use_obstacles=model == "stgnit")
+    if radius is not None:
+        config = replace(config, edge_radius=radius[0], obstacle_edge_radius=radius[1], edge_radius_min_tracks=min_tracks)
+    if model == "cvm":
+        service = PredictionService(replace(config, num_modes=1), CVMPredictor(), log=lambda level, text: None)  # type: ignore[arg-type]
+        freeze_startup_heap()  # as from_config does
+        return service
+    return PredictionService.from_config(config, log=lambda level, text: None)
+
+
+def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_path: Path, radius: tuple[float, float] | None,
+            density: float, seed: int = 0, min_tracks: int = 0) -> Row:
+    """Time ``ticks`` timer ticks of one configuration (see the module docstring)."""
+    from stgnit_ros.ros.callbacks import PredictorCallbacks
+    from stgnit_ros.ros.messages import occupancy_grid_message, track_markers_message
+
+    torch.set_num_threads(threads)
+    reset_peak_rss()
+    service = make_service(model, model_path, threads, radius, min_tracks)
+    callbacks = PredictorCallbacks(service)
+    crowd = Crowd(n, density, seed)
+    period = service.config.period_ns
+    delay = round(service.config.tick_delay_s * 1e9)
+    t_ns = 1_000_000_000_000
+    grid = crowd_map(crowd.side, seed) if with_map else None
+    if grid is not None:
+        callbacks.on_map(occupancy_grid_message(grid, t_ns), t_ns)
+    msg_dt = round(1e9 / TRACKER_HZ)
+    per_tick = round(period / msg_dt)
+    step_ns = round(STEP_S * 1e9)
+    next_tick = t_ns + delay
+    latencies, model_ms, ingest_ms, obstacles = [], [], [], []
+    stages: dict[str, list[float]] = {s: [] for s in STAGES}
+    near = 0
+    for k in range(WARMUP_TICKS + ticks):
+        for _ in range(per_tick):
+            if (t_ns // step_ns) != ((t_ns + msg_dt) // step_ns):
+                crowd.new_step()
+            t_ns += msg_dt
+            crowd.step(msg_dt * 1e-9)
+            ids, pos = crowd.visible()
+            msg = track_markers_message(ids, pos, "map", t_ns)
+            t0 = time.perf_counter()
+            callbacks.on_tracks(msg, t_ns)
+            ingest_ms.append((time.perf_counter() - t0) * 1e3)
+        t0 = time.perf_counter()
+        out = callbacks.on_tick(next_tick)
+        dt = time.perf_counter() - t0
+        next_tick += period
+        if out is None:
+            raise RuntimeError(f"tick failed: {dict(service.dropped)}")
+        if k < WARMUP_TICKS:
+            continue
+        latencies.append(dt * 1e3)
+        tm = callbacks.tick_timings
+        for s in STAGES:
+            stages[s].append(tm.get(s, 0.0) * 1e3)
+        model_ms.append((tm.get("pass1", 0.0) + tm.get("pass2", 0.0)) * 1e3)
+        obstacles.append(len(out[0].obstacles))
+        if k == WARMUP_TICKS and grid is not None and model == "stgnit":
+            first = service.predictor.predict(out[0].history, None, use_obstacles=False).paths
+            near = cells_near(grid, first.reshape(-1, 2), service.config.obstacle_distance)
+    lat = np.asarray(latencies)
+    total = float(np.sum(lat))
+    shares = {s: float(np.sum(v)) / total for s, v in stages.items()}
+    shares["other"] = max(0.0, 1.0 - sum(shares.values()))
+    return Row(
+        model=model, n=n, map=with_map, threads=threads,
+        p50_ms=float(np.percentile(lat, 50)), p99_ms=float(np.percentile(lat, 99)), peak_rss_mb=peak_rss_mb(),
+        model_p50_ms=float(np.percentile(model_ms, 50)), shares=shares,
+        stage_p50_ms={s: float(np.percentile(v, 50)) for s, v in stages.items()},
+        ingest_p50_ms=float(np.percentile(ingest_ms, 50)), obstacle_nodes=float(np.mean(obstacles)), cells_near_paths=near,
+        edge_radius=service.config.edge_radius, obstacle_edge_radius=service.config.obstacle_edge_radius,
+        edge_radius_min_tracks=service.config.edge_radius_min_tracks, ticks=len(lat),
+    )
+
+
+def growth_fit(ns: np.ndarray, ms: np.ndarray) -> str:
+    """``ms ~ a + b n + c n^2`` least squares, and the log-log slope between the two largest n."""
+    if len(ns) < 3:
+        return "too few sizes for a fit"
+    coef, *_ = np.linalg.lstsq(np.stack([np.ones_like(ns), ns, ns**2], axis=1), ms, rcond=None)
+    order = np.argsort(ns)
+    n1, n2 = ns[order[-2]], ns[order[-1]]
+    m1, m2 = ms[order[-2]], ms[order[-1]]
+    slope = math.log(m2 / m1) / math.log(n2 / n1) if m1 > 0 and m2 > 0 else float("nan")
+    return f"p50 ~ {coef[0]:.2f} + {coef[1]:.4f} n + {coef[2]:.6f} n^2 ms; growth exponent {slope:.2f} between n = {n1:g} and {n2:g}"
+
+
+def _cell(r: Row | None, ref: float | None) -> str:
+    """``p50 / p99`` of a row, and its p50 as a multiple of ``ref``."""
+    if r is None:
+        return "-"
+    x = f" ({r.p50_ms / ref:.2f}x)" if ref else ""
+    return f"{r.p50_ms:.1f} / {r.p99_ms:.1f}{x}"
+
+
+def format_table(rows: list[Row]) -> str:
+    """The Markdown table: one line per (threads, map, n), the three models side by side."""
+    by = {(r.model, r.n, r.map, r.threads): r for r in rows}
+    head = ("| threads | map | n | STGN-IT p50 / p99 ms | model-only p50 | first pass p50 / p99 (x of STGN-IT) | CVM p50 / p99 (x) "
+            "| peak RSS MB | obstacle nodes | shares: buffers / graph / DBSCAN / pass 1 / obstacles / pass 2 / messages |")
+    lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
+    for thr, mp, n in sorted({(r.threads, r.map, r.n) for r in rows}):
+        s, f, c = by.get(("stgnit", n, mp, thr)), by.get(("stgnit_first_pass", n, mp, thr)), by.get(("cvm", n, mp, thr))
+        ref = s.p50_ms if s else None
+        main = s or f or c
+        shares = " / ".join(f"{100 * s.shares[k]:.0f}" for k in STAGES) + " %" if s else "-"
+        lines.append(
+            f"| {thr} | {'yes' if mp else 'no'} | {n} | {_cell(s, None)} | {f'{s.model_p50_ms:.1f}' if s else '-'} | {_cell(f, ref)} "
+            f"| {_cell(c, ref)} | {main.peak_rss_mb:.0f} | {f'{s.obstacle_nodes:.0f}' if s else '-'} | {shares} |"
+        )
+    return "\n".join(lines)
+
+
+def goals(rows: list[Row]) -> list[str]:
+    out = []
+    for n, goal in ((50, 50.0), (200, 250.0)):
+        for thr in sorted({r.threads for r in rows}):
+            r = next((r for r in rows if r.model == "stgnit" and r.n == n and r.map and r.threads == thr), None)
+            if r is not None:
+                verdict = "met" if r.p99_ms <= goal else "NOT met"
+                out.append(f"goal p99 <= {goal:.0f} ms at {n} pedestrians with the map, {thr} thread(s): {r.p99_ms:.1f} ms, {verdict}")
+    return out
+
+
+def resolve_model(path: Path | None, note: list[str]) -> Path:
+    """The checkpoint to time: ``path``, else the node's default, else a random-init one of the default architecture."""
+    if path is not None:
+        return path
+    default = ServiceConfig().resolved_model_path()
+    if default.is_file():
+        return default
+    import tempfile
+
+    from stgnit_ros.core.model import STGNIT
+
+    tmp = Path(tempfile.mkdtemp(prefix="stgnit_bench_")) / "random.pt"
+    torch.manual_seed(0)
+    save_checkpoint(tmp, STGNIT(ModelConfig()), StgnitConfig(), {"note": "random init for the benchmark"})
+    note.append(f"{default} not found: timing a random-init model of the same architecture (latency does not depend on the weights)")
+    return tmp
+
+
+def radius_name(radius: tuple[float, float]) -> str:
+    """``(10, 2)`` -> ``"10 m / obstacles 2 m"``; ``(0, 0)`` -> ``"none (fully connected)"``."""
+    edge, obstacle = radius
+    name = f"{edge:g} m" if edge else "none (fully connected)"
+    return name if obstacle == edge else f"{name} / obstacles {obstacle:g} m"
+
+
+def run_latency(out: Path, details: Path, ns: list[int], threads: list[int], models: list[str], ticks: int = 200,
+                model_path: Path | None = None, radius: tuple[float, float] | None = None, min_tracks: int | None = None,
+                density: float = 0.25) -> list[Row]:
+    """The latency command: one :class:`Row` per (threads, map, n, model), printed as it comes, then the table, the
+    growth fits and the goals; writes ``out`` (the rows) and ``details`` (rows, stage shares, header).
+
+    ``radius``, ``min_tracks``: edge radii (pedestrians, obstacles) and from how many tracks on (None: the node's
+    defaults); ``model_path`` None: the node's default model (or a random-init one of its architecture).
+    """
+    notes: list[str] = []
+    model_path = resolve_model(model_path, notes)
+    default = ServiceConfig()
+    radius = radius if radius is not None else (default.edge_radius, default.obstacle_edge_radius)
+    min_tracks = default.edge_radius_min_tracks if min_tracks is None else min_tracks
+    header = machine_header() + [
+        f"model: {model_path}; edge radius {radius_name(radius)} from {min_tracks} tracks on; "
+        f"crowd density {density:g} per m^2, 10 % whole-step occlusion gaps, 10 Hz tracker; {ticks} timed ticks per row",
+        *notes,
+    ]
+    print("\n".join(header), flush=True)
+    rows: list[Row] = []
+    for thread_count in threads:
+        for with_map in (False, True):
+            for n in ns:
+                for model in models:
+                    row = run_row(model, n, with_map, thread_count, ticks, model_path, radius, density, min_tracks=min_tracks)
+                    rows.append(row)
+                    near = f", {row.cells_near_paths} occupied cells near the paths" if row.cells_near_paths else ""
+                    print(f"  {model:17s} n={n:3d} map={'yes' if with_map else 'no ':3s} threads={thread_count}: p50 {row.p50_ms:7.1f} ms, "
+                          f"p99 {row.p99_ms:7.1f} ms, peak RSS {row.peak_rss_mb:.0f} MB{near}", flush=True)
+    load = os.getloadavg()
+    end = f"load average (1, 5, 15 min): {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (this benchmark's own 2-thread rows count in it)"
+    print(f"at the end: {end}")
+    print()
+    print(format_table(rows))
+    print()
+    for thr in threads:
+        for mp in (False, True):
+            sel = [r for r in rows if r.model == "stgnit" and r.map == mp and r.threads == thr]
+            if sel:
+                fit = growth_fit(np.array([r.n for r in sel], float), np.array([r.p50_ms for r in sel]))
+                print(f"cost growth, STGN-IT, map {'yes' if mp else 'no'}, {thr} thread(s): {fit}")
+    for line in goals(rows):
+        print(line)
+    out.write_text(json.dumps([r.result() for r in rows], indent=1) + "\n")
+    report = {"header": header + [f"at the end: {end}"], "rows": [r.__dict__ for r in rows]}
+    details.parent.mkdir(parents=True, exist_ok=True)
+    details.write_text(json.dumps(report, indent=1) + "\n")
+    print(f"wrote {out} and {details}")
+    return rows

@@ -1,0 +1,222 @@
+"""The evaluation's report: ``results.json`` from the scenes' tallies, the goals it allows to check, the Markdown."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from stgnit_ros.data.eth_ucy import CONDITIONS, SCENES
+from stgnit_ros.learn.evaluation import ABLATION_CONDITIONS, MODELS, SCENE_ORDER, SIM_SCENE, SceneTally
+
+LABELS = {
+    "stgnit": "STGN-IT",
+    "cvm": "CVM",
+    "cvm3": "CVM-3",
+    "stgnit_wo_obs": "STGN-IT w/o obstacle nodes",
+    "stgnit_wo_code": "STGN-IT w/o observation codes",
+    "stgnit_wo_clu": "STGN-IT w/o clustering",
+    "stgnit_no_stop": "STGN-IT without the stop layer (learned steering only)",
+}
+
+
+def _fmt(cell: dict[str, Any] | None) -> str:
+    if not cell or cell.get("n", 0) == 0:
+        return "n/a"
+    return f"{cell['ade']:.2f}/{cell['fde']:.2f} ({cell['n']})"
+
+
+def _fmt_k1(cell: dict[str, Any] | None) -> str:
+    if not cell or "ade1" not in cell:
+        return "n/a"
+    return f"{cell['ade1']:.2f}/{cell['fde1']:.2f} ({cell['n']})"
+
+
+def build_results(tallies: dict[str, SceneTally]) -> dict[str, Any]:
+    """The ``results.json`` structure, with scene ``avg`` = plain mean of five scenes."""
+    res: dict[str, Any] = {"models": {}, "inside_obstacles": {}, "incomplete": {}}
+    for model in MODELS:
+        for cond in CONDITIONS:
+            per: dict[str, Any] = {}
+            for scene, t in tallies.items():
+                tl = t.errors.get(model, {}).get(cond)
+                if tl is not None and tl.n:
+                    per[scene] = {"ade": tl.ade, "fde": tl.fde, "n": tl.n}
+                    t1 = t.k1.get(model, {}).get(cond)
+                    if t1 is not None and t1.n:
+                        per[scene].update(ade1=t1.ade, fde1=t1.fde)
+                    if model == "stgnit":
+                        res["incomplete"].setdefault(cond, {})[scene] = tl.n_incomplete
+            if per and all(s in per for s in SCENES) and len(tallies) == len(SCENES):
+                keys = [key for key in ("ade", "fde", "ade1", "fde1") if all(key in per[s] for s in SCENES)]
+                per["avg"] = {key: float(np.mean([per[s][key] for s in SCENES])) for key in keys}
+                per["avg"]["n"] = int(sum(per[s]["n"] for s in SCENES))
+            if per:
+                res["models"].setdefault(model, {})[cond] = per
+    res["reliability"] = reliability_table(tallies)
+    for scene, t in tallies.items():
+        for model, conds in t.inside.items():
+            for cond, (hits, total) in conds.items():
+                if total:
+                    res["inside_obstacles"].setdefault(scene, {}).setdefault(model, {})[cond] = hits / total
+    return res
+
+
+#: Bin edges of the reliability table (probability of the top-ranked mode).
+RELIABILITY_BINS = (0.0, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0001)
+
+
+def reliability_table(tallies: dict[str, SceneTally]) -> dict[str, dict[str, list[dict[str, float]]]]:
+    """Per model and condition (scenes pooled): for each bin of the top mode's predicted probability,
+    ``{"lo", "hi", "n", "mean_probability", "top_is_best"}`` (how often the top mode is the best of K)."""
+    out: dict[str, dict[str, list[dict[str, float]]]] = {}
+    keys = sorted({k for t in tallies.values() for k in t.reliability})
+    for model, cond in keys:
+        pairs = np.concatenate([a for t in tallies.values() for a in t.reliability.get((model, cond), [])])
+        rows = []
+        for lo, hi in zip(RELIABILITY_BINS[:-1], RELIABILITY_BINS[1:]):
+            inb = (pairs[:, 0] >= lo) & (pairs[:, 0] < hi)
+            if inb.any():
+                rows.append({"lo": lo, "hi": min(hi, 1.0), "n": int(inb.sum()), "mean_probability": float(pairs[inb, 0].mean()),
+                             "top_is_best": float(pairs[inb, 1].mean())})
+        out.setdefault(model, {})[cond] = rows
+    return out
+
+
+#: Goals of STGN-IT v2 (issue 9): five-scene averages against baselines of the same run.
+CVM3_RATIO_GOAL = 0.80  # minADE_3 and minFDE_3 <= this x CVM-3's, in f, p and p-c
+PC_OVER_F_GOAL = 1.10  # p-c minADE_3 <= this x f's
+TOP1_OVER_CV_GOAL = 0.95  # ADE_1 and FDE_1 of the top-ranked mode <= this x constant velocity's
+INSIDE_MARGIN = 0.005  # hotel: share of predicted points in occupied cells <= ground truth + 0.5 pp
+ABLATION_WORSE_GOAL = 1.03  # each ablation >= 3 % worse than the full model on p (hotel, univ)
+SIM_INSIDE_GOAL = 0.001  # simulated test scenes: <= 0.1 % of predicted points in occupied cells
+SIM_CVM3_GOAL = 0.85  # simulated test scenes: minADE_3 <= this x CVM-3's
+
+
+def goal_rows(res: dict[str, Any]) -> list[tuple[str, str, bool]]:
+    """``(goal, measured, met)`` for every goal that the results allow to check."""
+    rows: list[tuple[str, str, bool]] = []
+    models = res["models"]
+
+    def cell(model: str, cond: str, scene: str = "avg") -> dict[str, Any] | None:
+        return models.get(model, {}).get(cond, {}).get(scene)
+
+    for cond in CONDITIONS:
+        a, c3, cv = cell("stgnit", cond), cell("cvm3", cond), cell("cvm", cond)
+        if a and c3:
+            ra, rf = a["ade"] / c3["ade"], a["fde"] / c3["fde"]
+            rows.append((f"`{cond}` minADE_3 and minFDE_3 <= {CVM3_RATIO_GOAL:.2f} x CVM-3", f"{ra:.3f} x / {rf:.3f} x",
+                         ra <= CVM3_RATIO_GOAL and rf <= CVM3_RATIO_GOAL))
+        if a and cv and "ade1" in a and "ade1" in cv:
+            ra, rf = a["ade1"] / cv["ade1"], a["fde1"] / cv["fde1"]
+            rows.append((f"`{cond}` top mode ADE_1 and FDE_1 <= {TOP1_OVER_CV_GOAL:.2f} x CVM", f"{ra:.3f} x / {rf:.3f} x",
+                         ra <= TOP1_OVER_CV_GOAL and rf <= TOP1_OVER_CV_GOAL))
+    f, pc = cell("stgnit", "f"), cell("stgnit", "p-c")
+    if f and pc:
+        r = pc["ade"] / f["ade"]
+        rows.append((f"`p-c` minADE_3 <= {PC_OVER_F_GOAL:.2f} x `f`", f"{r:.3f} x", r <= PC_OVER_F_GOAL))
+    inside = res["inside_obstacles"].get("hotel", {})
+    for cond in CONDITIONS:
+        gt, full, wo = (inside.get(m, {}).get(cond) for m in ("ground_truth", "stgnit", "stgnit_wo_obs"))
+        if gt is not None and full is not None:
+            rows.append((f"hotel `{cond}`: in obstacles <= ground truth + 0.5 pp", f"{100 * full:.2f} % vs {100 * gt:.2f} %",
+                         full <= gt + INSIDE_MARGIN))
+        learned = inside.get("stgnit_no_stop", {}).get(cond)
+        if gt is not None and learned is not None:
+            rows.append((f"hotel `{cond}`, learned only (no stop layer): in obstacles <= ground truth + 0.5 pp",
+                         f"{100 * learned:.2f} % vs {100 * gt:.2f} %", learned <= gt + INSIDE_MARGIN))
+        if full is not None and wo is not None:
+            rows.append((f"hotel `{cond}`: in obstacles < without obstacle nodes", f"{100 * full:.2f} % vs {100 * wo:.2f} %", full < wo))
+    sim_inside = res["inside_obstacles"].get(SIM_SCENE, {})
+    for cond in CONDITIONS:
+        for key, label in (("stgnit", ""), ("stgnit_no_stop", ", learned only (no stop layer)")):
+            full = sim_inside.get(key, {}).get(cond)
+            if full is not None:
+                rows.append((f"sim `{cond}`{label}: in obstacles <= {100 * SIM_INSIDE_GOAL:.1f} %", f"{100 * full:.2f} %",
+                             full <= SIM_INSIDE_GOAL))
+        a, c3 = cell("stgnit", cond, SIM_SCENE), cell("cvm3", cond, SIM_SCENE)
+        if a and c3:
+            r = a["ade"] / c3["ade"]
+            rows.append((f"sim `{cond}`: minADE_3 <= {SIM_CVM3_GOAL:.2f} x CVM-3", f"{r:.3f} x", r <= SIM_CVM3_GOAL))
+    for model in ("stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu"):
+        for scene, abl in models.get(model, {}).get("p", {}).items():
+            full = cell("stgnit", "p", scene)
+            if model == "stgnit_wo_obs" and scene not in res["inside_obstacles"]:
+                continue  # no map: no obstacle nodes, the two are the same model
+            if full and scene != "avg":
+                r = abl["ade"] / full["ade"]
+                rows.append((f"{LABELS[model]} >= 3 % worse than full on `p` ({scene})",
+                             f"{abl['ade']:.3f} vs {full['ade']:.3f} ADE ({100 * (r - 1):+.1f} %)", r >= ABLATION_WORSE_GOAL))
+    return rows
+
+
+def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
+    """Markdown tables: Table 1, ablations, obstacle shares, goals."""
+    scenes = [s for s in [*SCENE_ORDER, "avg"] if any(s in res["models"].get(m, {}).get(c, {}) for m in MODELS for c in CONDITIONS)]
+    lines = ["# STGN-IT on ETH/UCY (leave-one-scene-out)", ""]
+    lines.append(
+        "minADE_3/minFDE_3 in metres (pedestrians scored); avg = plain mean of the five scenes. "
+        "Conditions per `shared/protocol.md`: `f` complete histories, `p` observed at t0 and 3+ of 8 steps, "
+        "`p-c` as `p` after the hash removal of 10 % of observations. One STGN-IT model per test scene, "
+        "trained in pad mode, serves all three conditions."
+    )
+    lines += ["", "## Table 1", "", "| scene | model | f | p | p-c |", "|---|---|---|---|---|"]
+    for scene in scenes:
+        for model in ("stgnit", "cvm", "cvm3"):
+            cells = [_fmt(res["models"].get(model, {}).get(c, {}).get(scene)) for c in CONDITIONS]
+            lines.append(f"| {scene} | {LABELS[model]} | " + " | ".join(cells) + " |")
+    inc = res.get("incomplete", {})
+    if inc:
+        lines += ["", "Scored pedestrians with an incomplete history (STGN-IT rows):", ""]
+        present = [s for s in SCENE_ORDER if any(s in inc.get(c, {}) for c in CONDITIONS)]
+        lines += ["| condition | " + " | ".join(present) + " |"]
+        lines += ["|---|" + "---|" * len(present)]
+        for c in CONDITIONS:
+            lines.append(f"| {c} | " + " | ".join(str(inc.get(c, {}).get(s, "n/a")) for s in present) + " |")
+    lines += [
+        "",
+        "## Top-ranked mode (ADE_1/FDE_1)",
+        "",
+        "K = 1: STGN-IT's first published path (the single guess, `guess_mode`, with the shipped weights; "
+        "for a model without one the most likely mode), CVM's path, CVM-3's first path (= CVM).",
+        "",
+        "| scene | model | f | p | p-c |",
+        "|---|---|---|---|---|",
+    ]
+    for scene in scenes:
+        for model in ("stgnit", "cvm"):
+            cells = [_fmt_k1(res["models"].get(model, {}).get(c, {}).get(scene)) for c in CONDITIONS]
+            lines.append(f"| {scene} | {LABELS[model]} K=1 | " + " | ".join(cells) + " |")
+    rel = res.get("reliability", {}).get("stgnit", {})
+    if rel:
+        lines += ["", "## Reliability of the top mode (scenes pooled)", "",
+                  "Mean predicted probability of the first published path (the top-ranked mode) against how often it is "
+                  "the best of the K modes.", "",
+                  "| condition | probability bin | n | mean probability | top mode is best |", "|---|---|---|---|---|"]
+        for c in CONDITIONS:
+            for r in rel.get(c, []):
+                lines.append(f"| {c} | [{r['lo']:.1f}, {r['hi']:.1f}) | {r['n']} | {r['mean_probability']:.3f} | {r['top_is_best']:.3f} |")
+    lines += ["", "## Ablations (minADE_3/minFDE_3)", "", "| scene | model | f | p |", "|---|---|---|---|"]
+    for scene in scenes:
+        for model in ("stgnit", "stgnit_no_stop", "stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu"):
+            cells = [_fmt(res["models"].get(model, {}).get(c, {}).get(scene)) for c in ABLATION_CONDITIONS]
+            if any(c != "n/a" for c in cells):
+                lines.append(f"| {scene} | {LABELS[model]} | " + " | ".join(cells) + " |")
+    lines += ["", "## Predicted points inside occupied cells (all K modes, scored pedestrians)", ""]
+    lines += ["Only eth and hotel have obstacle maps; univ, zara1, zara2 are evaluated with no known obstacles.", ""]
+    lines += ["STGN-IT stops a path before the first occupied cell it would enter (`core/stopping.py`); "
+              "\"learned only\" is the network's own second pass without that layer.", ""]
+    lines += ["| scene | condition | ground truth | STGN-IT | learned only | w/o obstacle nodes | CVM | CVM-3 |",
+              "|---|---|---|---|---|---|---|---|"]
+    for scene, models in res["inside_obstacles"].items():
+        for c in CONDITIONS:
+            vals = [models.get(m, {}).get(c) for m in ("ground_truth", "stgnit", "stgnit_no_stop", "stgnit_wo_obs", "cvm", "cvm3")]
+            lines.append(f"| {scene} | {c} | " + " | ".join("n/a" if v is None else f"{100 * v:.2f} %" for v in vals) + " |")
+    goals = goal_rows(res)
+    if goals:
+        lines += ["", "## Goals", "", "| goal | measured | met |", "|---|---|---|"]
+        lines += [f"| {g} | {m} | {'yes' if ok else '**no**'} |" for g, m, ok in goals]
+    lines += ["", "## Run", ""]
+    for key, value in meta.items():
+        lines.append(f"- {key}: {value}")
+    return "\n".join(lines) + "\n"
