@@ -6,6 +6,7 @@ The ROS parameters (``config/predictor.yaml``) and the training config files
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
@@ -89,6 +90,34 @@ class ModelConfig:
     #: The radii apply to scenes with at least this many pedestrians; smaller scenes stay
     #: fully connected (cheap, and what the models were trained on). 0 = every scene.
     edge_radius_min_pedestrians: int = 0
+    #: Our option, agent-centric inputs and outputs: each pedestrian's node features in its own frame
+    #: (origin its fitted t0 position, x along its fitted heading: ``core/motion.py``, divided by
+    #: ``agent_scale``), edge features (the neighbour's and the obstacle's relative geometry) rotated into
+    #: the receiver's frame, displacements decoded in that frame and rotated back. False: metres around
+    #: the scene origin in world orientation.
+    agent_frame: bool = False
+    #: Metres of one unit of the agent frame (about a step's typical displacement).
+    agent_scale: float = 0.5
+    #: Our option, anchored modes: mode k starts from the fitted motion turned by ``anchor_angles()[k]``
+    #: (the single guess, or mode 0, straight on; the others +-``anchor_angle_deg``) and the network decodes
+    #: residual displacements (zero at initialisation: an untrained network is the fitted fan).
+    anchors: bool = False
+    #: Fan angle of the anchors, degrees (as CVM-3's, fitted on a training split).
+    anchor_angle_deg: float = 16.0
+    #: The anchors' angles are parameters trained with the network (starting at the fan).
+    anchor_learned: bool = False
+    #: The anchors follow the fitted turn rate (constant turn rate instead of constant velocity).
+    anchor_turn: bool = False
+    #: Which mode is the best one in the best-of-K loss and the mode cross-entropy: "ade", or "ade_fde"
+    #: (smallest ADE + FDE).
+    winner: str = "ade"
+
+    def anchor_angles(self) -> list[float]:
+        """Radians of each mode's anchor: 0 for the lead mode (``guess_mode``, else 0), then +-a, +-2a, ..."""
+        lead = self.guess_mode if self.guess_mode is not None else 0
+        a = math.radians(self.anchor_angle_deg)
+        others = [a * (1 + i // 2) * (1 if i % 2 == 0 else -1) for i in range(self.num_modes - 1)]
+        return others[:lead] + [0.0] + others[lead:]
 
 
 @dataclass
@@ -146,6 +175,9 @@ class TrainConfig:
     #: speeds and the map with them; scenes differ in speed, eth's walkers are the fastest); 1: off.
     augment_scale: float = 1.0
     augment_gap_prob: float = 0.0  # extra random history gaps (> 0: the scene graphs are rebuilt, not cached)
+    #: Our option: Gaussian noise of this standard deviation (metres) on every observed history position of a
+    #: training scene (a tracker's jitter; futures untouched), drawn afresh each time (graphs rebuilt, not cached).
+    augment_jitter: float = 0.0
     #: Obstacle nodes from the model's own first pass (detached), as at inference; False = first pass only.
     two_pass: bool = True
     #: Simulated recordings (``--dataset ...+sim``) contribute every k-th window, so that ETH/UCY is not

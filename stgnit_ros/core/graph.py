@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from stgnit_ros.core.history import last_observed, zero_filled_velocities
+from stgnit_ros.core.motion import fit_motion, headings
 
 
 class ObservationCodes:
@@ -80,6 +81,12 @@ class SceneGraph:
             positions (gap-aware, 0 for obstacles and single observations).
         origin: ``[2]`` world position subtracted from every coordinate.
         future: ``[T_pred, N, 2]`` relative ground truth (NaN where unknown) or None.
+        fit_position: ``[N, 2]`` fitted t0 position (``core/motion.py``, every observed step;
+            an obstacle's own position), relative to ``origin``: the agent frame's origin and the anchors' start.
+        fit_velocity: ``[N, 2]`` fitted displacement per step (0 for obstacles).
+        fit_turn: ``[N]`` fitted turn rate (radians per step); fit_lag: ``[N]`` its lag (steps).
+        heading: ``[N, 2]`` unit x axis of the node's frame: its fitted heading (a standing
+            pedestrian's or an obstacle's: the direction from the scene origin to it).
     """
 
     features: np.ndarray
@@ -90,6 +97,11 @@ class SceneGraph:
     last_velocity: np.ndarray
     origin: np.ndarray
     future: np.ndarray | None = None
+    fit_position: np.ndarray | None = None
+    fit_velocity: np.ndarray | None = None
+    fit_turn: np.ndarray | None = None
+    fit_lag: np.ndarray | None = None
+    heading: np.ndarray | None = None
 
     @property
     def num_nodes(self) -> int:
@@ -148,6 +160,11 @@ def build_scene(
     is_obstacle[n_ped:] = True
     pred = np.zeros(n_ped + n_obs, dtype=bool)
     pred[:n_ped] = predict
+    fit = fit_motion(rel[:, :n_ped], turn=True)
+    fit_pos = np.nan_to_num(np.concatenate([fit.position, rel[-1, n_ped:]], axis=0))
+    fit_vel = np.concatenate([fit.velocity, np.zeros((n_obs, 2))], axis=0)
+    fit.velocity = fit_vel
+    heading = headings(fit, fallback=fit_pos)
     fut = None
     if future is not None:
         fut = np.full((future.shape[0], n_ped + n_obs, 2), np.nan, dtype=np.float32)
@@ -161,6 +178,11 @@ def build_scene(
         last_velocity=last_vel,
         origin=np.asarray(origin, dtype=np.float64),
         future=fut,
+        fit_position=fit_pos.astype(np.float32),
+        fit_velocity=fit_vel.astype(np.float32),
+        fit_turn=np.concatenate([fit.turn, np.zeros(n_obs)]).astype(np.float32),
+        fit_lag=np.concatenate([fit.lag, np.zeros(n_obs)]).astype(np.float32),
+        heading=heading.astype(np.float32),
     )
 
 
@@ -175,7 +197,12 @@ def permute_scene(scene: SceneGraph, order: np.ndarray) -> SceneGraph:
         last_velocity=scene.last_velocity[order],
         origin=scene.origin,
         future=None if scene.future is None else scene.future[:, order],
+        **{k: None if getattr(scene, k) is None else getattr(scene, k)[order] for k in MOTION_FIELDS},
     )
+
+
+#: The per-node fitted-motion fields of :class:`SceneGraph` and :class:`GraphBatch` (frame and anchors).
+MOTION_FIELDS = ("fit_position", "fit_velocity", "fit_turn", "fit_lag", "heading")
 
 
 @dataclass
@@ -189,6 +216,8 @@ class GraphBatch:
         last_position: ``[B, N, 2]``; last_velocity: ``[B, N, 2]``.
         future: ``[B, T_pred, N, 2]`` (0 where unknown) and future_mask ``[B, N]``
             (complete ground truth and predicted), or None.
+        fit_position, fit_velocity, heading: ``[B, N, 2]``; fit_turn, fit_lag: ``[B, N]``: the
+            scenes' fitted motion (:class:`SceneGraph`; 0 for padding), or None.
     """
 
     features: torch.Tensor
@@ -200,6 +229,11 @@ class GraphBatch:
     last_velocity: torch.Tensor
     future: torch.Tensor | None = None
     future_mask: torch.Tensor | None = None
+    fit_position: torch.Tensor | None = None
+    fit_velocity: torch.Tensor | None = None
+    fit_turn: torch.Tensor | None = None
+    fit_lag: torch.Tensor | None = None
+    heading: torch.Tensor | None = None
 
     def to(self, device: torch.device | str) -> GraphBatch:
         return GraphBatch(**{k: (None if v is None else v.to(device)) for k, v in self.__dict__.items()})
@@ -218,6 +252,9 @@ def collate(scenes: list[SceneGraph]) -> GraphBatch:
     last = np.zeros((b, n_max, 2), dtype=np.float32)
     last_vel = np.zeros((b, n_max, 2), dtype=np.float32)
     has_future = all(s.future is not None for s in scenes)
+    has_motion = all(s.fit_position is not None for s in scenes)
+    motion = {k: np.zeros((b, n_max, 2) if k in ("fit_position", "fit_velocity", "heading") else (b, n_max), dtype=np.float32)
+              for k in MOTION_FIELDS} if has_motion else {}
     if has_future:
         t_pred = scenes[0].future.shape[0]
         fut = np.zeros((b, t_pred, n_max, 2), dtype=np.float32)
@@ -231,6 +268,8 @@ def collate(scenes: list[SceneGraph]) -> GraphBatch:
         predict[i, :n] = s.predict
         last[i, :n] = s.last_position
         last_vel[i, :n] = s.last_velocity
+        for key, arr in motion.items():
+            arr[i, :n] = getattr(s, key)
         if has_future:
             complete = np.isfinite(s.future).all(axis=(0, 2))
             fut[i, :, :n] = np.nan_to_num(s.future)
@@ -245,4 +284,5 @@ def collate(scenes: list[SceneGraph]) -> GraphBatch:
         last_velocity=torch.from_numpy(last_vel),
         future=torch.from_numpy(fut) if has_future else None,
         future_mask=torch.from_numpy(fut_mask) if has_future else None,
+        **{k: torch.from_numpy(v) for k, v in motion.items()},
     )

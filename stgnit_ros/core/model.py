@@ -7,9 +7,9 @@ Data flow for a batch (B scenes, T = T_obs steps, N nodes, C = n_en):
    connected pairs (not padding, not self, not obstacle-obstacle).
 2. ``GRU_vf`` + ``phi_vfc`` / ``GRU_af`` + ``phi_afc``: missing-data
    compensation, equations GRU_HDV / FC_HDV: ``Hvfc = GRU_vf(Vf)`` over every
-   step, ``Vfc = phi_vfc(Hvfc)`` at every step (:class:`CompensationGRU`; the
+   step, ``Vfc = phi_vfc(Hvfc)`` at every step (:class:`StateReadoutGRU`; the
    edges likewise give ``Afc``). Option ``compensation="fill"`` (our first
-   version, :class:`CompensatingGRU`): observed steps pass through, unobserved
+   version, :class:`GapFillGRU`): observed steps pass through, unobserved
    ones are filled from the previous hidden state.
 3. ``STGCN``: graph convolution on the channelled adjacency
    ``Afc [T, m, m, n_en]`` (:class:`ChannelledSTGCN`): per channel ``c`` the
@@ -45,9 +45,11 @@ from torch import nn
 
 from stgnit_ros.config import ModelConfig
 from stgnit_ros.core.graph import GraphBatch, ObservationCodes, edge_features
+from stgnit_ros.core.neighbours import Neighbours
+from stgnit_ros.core.motion import agent_node_features, fan_paths_torch, into_frame, out_of_frame
 
 
-class CompensatingGRU(nn.Module):
+class GapFillGRU(nn.Module):
     """GRU over time that fills unobserved steps from its own previous state.
 
     Input ``[R, T, C]`` embeddings and ``[R, T]`` observed flags; output
@@ -70,7 +72,7 @@ class CompensatingGRU(nn.Module):
         self.hidden = hidden
 
     def forward(self, emb: torch.Tensor, observed: torch.Tensor, need_hidden: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
-        if torch.is_grad_enabled():
+        if torch.is_grad_enabled() or torch.jit.is_tracing():  # training, or the ONNX export (no data-dependent branches)
             return self.reference(emb, observed)
         return self.fast(emb, observed, need_hidden)
 
@@ -125,7 +127,7 @@ class CompensatingGRU(nn.Module):
         return out.transpose(0, 1), h_last
 
 
-class CompensationGRU(nn.Module):
+class StateReadoutGRU(nn.Module):
     """Equations GRU_HDV / FC_HDV: ``H = GRU(X)`` over every step, ``X_c = phi_c(H)`` at every step.
 
     Input ``[R, T, C]`` embeddings (``observed`` is ignored: the codes are already
@@ -157,19 +159,49 @@ def take_rows(t: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
     return flat.index_select(0, index).reshape(index.shape[0], *t.shape[1:])
 
 
-def _row_softmax_weights(score: torch.Tensor, row: torch.Tensor, rows: int) -> torch.Tensor:
-    """Softmax weights ``[P, ...]`` of the edges' ``score [P, ...]`` over the edges of each
-    receiving row (``row [P]`` in ``[0, rows)``), with a self loop of logit 0 in every row.
+def gather_slots(t: torch.Tensor, slots: torch.Tensor) -> torch.Tensor:
+    """``t [R, ...]`` gathered at ``slots [S, D]`` (rows of ``t``) -> ``[S, D, ...]``."""
+    return take_rows(t, slots.reshape(-1)).reshape(*slots.shape, *t.shape[1:])
+
+
+def slot_softmax(score: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Softmax weights ``[R, D, ...]`` of each row's edge scores ``score [R, D, ...]`` over its
+    ``D`` slots (``mask [R, D]`` bool: which hold an edge), with a self loop of logit 0 whose
+    weight is left out (the self term has its own weights). Rows without an edge get 0.
 
     The row maximum is taken without gradient (the softmax does not depend on it).
     """
-    tail = score.shape[1:]
+    m = mask.reshape(*mask.shape, *([1] * (score.dim() - 2))).to(score.dtype)
+    score = score * m  # empty slots score 0, which the self loop's 0 already is: the maximum is unchanged
     with torch.no_grad():
-        top = score.new_zeros((rows, *tail))  # the self loop's 0 takes part in the maximum
-        top.scatter_reduce_(0, row.reshape(-1, *([1] * len(tail))).expand_as(score), score, reduce="amax", include_self=True)
-    w = torch.exp(score - take_rows(top, row))
-    denom = torch.exp(-top).index_add(0, row, w)
-    return w / take_rows(denom, row)
+        top = torch.clamp(score.max(dim=1, keepdim=True).values, min=0.0)
+    w = torch.exp(score - top) * m
+    return w / (torch.exp(-top) + w.sum(dim=1, keepdim=True))
+
+
+def neighbours_from_pairs(pairs: torch.Tensor, b: int, n: int) -> Neighbours:
+    """:class:`core.neighbours.Neighbours` of the edges ``pairs [P, 3]`` (b, i, j; i receives from j) of
+    ``b`` scenes of ``n`` nodes, as torch tensors on the pairs' device (the torch twin of
+    :func:`core.neighbours.neighbour_slots`; slots of a row in pair order)."""
+    p, rows, dev = pairs.shape[0], b * n, pairs.device
+    row = pairs[:, 0] * n + pairs[:, 1]
+    col = pairs[:, 0] * n + pairs[:, 2]
+    order = torch.argsort(row, stable=True)
+    r_sorted = row[order]
+    deg = torch.bincount(row, minlength=rows)
+    d = max(1, int(deg.max()) if p else 1)
+    start = torch.cumsum(deg, 0) - deg
+    k = torch.arange(p, device=dev) - start[r_sorted]
+    edge_slot = torch.full((rows, d), p, dtype=torch.long, device=dev)
+    sender = torch.zeros((rows, d), dtype=torch.long, device=dev)
+    edge_slot[r_sorted, k] = order
+    sender[r_sorted, k] = col[order]
+    return Neighbours(edge_slot, sender, edge_slot < p)
+
+
+def _padded_edges(edges: torch.Tensor) -> torch.Tensor:
+    """``edges [P, ...]`` with a zero row appended (row ``P``: the empty slots')."""
+    return torch.cat([edges, edges.new_zeros(1, *edges.shape[1:])], dim=0)
 
 
 class ChannelledSTGCN(nn.Module):
@@ -180,8 +212,9 @@ class ChannelledSTGCN(nn.Module):
     logit 0 (the self term has its own weights ``W_s``), and the message
     ``m[t,i,j] = W_n Vfc[t,j]`` (+ ``W_e Afc[t,i,j]`` with ``edge_message``: the
     relative geometry of ``j`` to ``i``). Then a temporal convolution (kernel 7)
-    and a residual. Linear in the ``P`` pairs (scatter over the pair list), in
-    training and inference alike.
+    and a residual. The softmax and the sum run over each node's table of incoming edges
+    (:class:`core.neighbours.Neighbours`, ``[B * N, D]`` slots): gathers only, in training,
+    inference and the exported graph alike.
     """
 
     def __init__(self, channels: int, kernel: int, edge_message: bool = True) -> None:
@@ -193,24 +226,22 @@ class ChannelledSTGCN(nn.Module):
         self.tcn = nn.Conv2d(channels, channels, (kernel, 1), padding=(kernel // 2, 0))
         self.out_act = nn.PReLU()
 
-    def forward(self, x: torch.Tensor, edges: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
-        """x ``[B, T, N, C]``; edges ``[P, T, C]`` (``Afc`` of pair p); pairs ``[P, 3]`` (b, i, j) -> ``[B, T, N, C]``."""
-        y = self.act(self.self_w(x) + self.messages(x, edges, pairs))
+    def forward(self, x: torch.Tensor, edges: torch.Tensor, neighbours: Neighbours) -> torch.Tensor:
+        """x ``[B, T, N, C]``; edges ``[P, T, C]`` (``Afc`` of edge p); neighbours: the ``[B * N, D]``
+        tables of each node's incoming edges -> ``[B, T, N, C]``."""
+        y = self.act(self.self_w(x) + self.messages(x, edges, neighbours))
         y = self.tcn(y.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)
         return self.out_act(y + x)
 
-    def messages(self, x: torch.Tensor, edges: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
+    def messages(self, x: torch.Tensor, edges: torch.Tensor, neighbours: Neighbours) -> torch.Tensor:
         """``sum_j a[t,i,j,c] m[t,i,j,c]``: ``[B, T, N, C]``."""
         b, t_len, n, c = x.shape
-        if len(pairs) == 0:
-            return torch.zeros_like(x)
-        row = pairs[:, 0] * n + pairs[:, 1]  # receiving node (b, i), flat
-        col = pairs[:, 0] * n + pairs[:, 2]  # sending node (b, j), flat
-        a = _row_softmax_weights(edges, row, b * n)  # [P, T, C]
-        sent = take_rows(_node_rows(self.nb_w(x)), col)
+        afc = gather_slots(_padded_edges(edges), neighbours.edge_slot)  # [R, D, T, C], 0 in empty slots
+        a = slot_softmax(afc, neighbours.mask)
+        sent = gather_slots(_node_rows(self.nb_w(x)), neighbours.sender)
         if self.edge_w is not None:
-            sent = sent + self.edge_w(edges)
-        msg = x.new_zeros(b * n, t_len, c).index_add(0, row, a * sent)
+            sent = sent + self.edge_w(afc)
+        msg = (a * sent).sum(dim=1)  # [R, T, C]
         return msg.reshape(b, n, t_len, c).permute(0, 2, 1, 3)
 
 
@@ -244,50 +275,19 @@ class STGCN(nn.Module):
         self.tcn = nn.Conv2d(channels, channels, (kernel, 1), padding=(kernel // 2, 0))
         self.out_act = nn.PReLU()
 
-    def forward(
-        self,
-        x: torch.Tensor,
-        edges: torch.Tensor,
-        pairs: torch.Tensor,
-    ) -> torch.Tensor:
-        """x ``[B, T, N, C]``; edges ``[P, T, C]``; pairs ``[P, 3]`` (b, i, j) -> ``[B, T, N, C]``.
-
-        With autograd on (training) the adjacency is the dense ``[B, T, N, N]``
-        softmax of :meth:`dense_messages`; without it the same softmax is taken
-        over the pair list (:meth:`sparse_messages`, linear in the pairs).
-        """
-        msg = self.dense_messages(x, edges, pairs) if torch.is_grad_enabled() else self.sparse_messages(x, edges, pairs)
-        y = self.act(self.self_w(x) + msg)
+    def forward(self, x: torch.Tensor, edges: torch.Tensor, neighbours: Neighbours) -> torch.Tensor:
+        """x ``[B, T, N, C]``; edges ``[P, T, C]``; neighbours: the ``[B * N, D]`` edge tables -> ``[B, T, N, C]``."""
+        y = self.act(self.self_w(x) + self.messages(x, edges, neighbours))
         y = self.tcn(y.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)
         return self.out_act(y + x)
 
-    def dense_messages(self, x: torch.Tensor, edges: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
+    def messages(self, x: torch.Tensor, edges: torch.Tensor, neighbours: Neighbours) -> torch.Tensor:
         """Neighbour messages ``[B, T, N, C]``: softmax over each row's edge scores and a self loop of score 0, self term dropped."""
         b, t_len, n, c = x.shape
-        logits = x.new_full((b, t_len, n, n), float("-inf"))
-        if len(pairs):
-            logits[pairs[:, 0], :, pairs[:, 1], pairs[:, 2]] = self.score(edges).squeeze(-1)
-        # Self loop with score 0 keeps every row finite.
-        eye = torch.eye(n, dtype=torch.bool, device=x.device)
-        logits = logits.masked_fill(eye, 0.0)
-        adj = torch.softmax(logits, dim=-1)
-        adj = adj.masked_fill(eye, 0.0)  # neighbours only; the self term has its own weights
-        return torch.einsum("btij,btjc->btic", adj, self.nb_w(x))
-
-    def sparse_messages(self, x: torch.Tensor, edges: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
-        """:meth:`dense_messages` computed over the ``P`` pairs only (same values to float rounding)."""
-        b, t_len, n, c = x.shape
-        if len(pairs) == 0:
-            return torch.zeros_like(x)
-        score = self.score(edges).squeeze(-1)  # [P, T]
-        row = pairs[:, 0] * n + pairs[:, 1]  # receiving node (b, i), flat
-        col = pairs[:, 0] * n + pairs[:, 2]  # sending node (b, j), flat
-        top = x.new_zeros(b * n, t_len)  # the self loop's score 0 takes part in the maximum
-        top.scatter_reduce_(0, row[:, None].expand(-1, t_len), score, reduce="amax", include_self=True)
-        w = torch.exp(score - take_rows(top, row))  # [P, T]
-        denom = torch.exp(-top).index_add_(0, row, w)  # self loop + neighbours, [B * N, T]
-        sent = _node_rows(self.nb_w(x))
-        msg = x.new_zeros(b * n, t_len, c).index_add_(0, row, (w / take_rows(denom, row)).unsqueeze(-1) * take_rows(sent, col))
+        score = gather_slots(_padded_edges(self.score(edges).squeeze(-1)), neighbours.edge_slot)  # [R, D, T]
+        a = slot_softmax(score, neighbours.mask)
+        sent = gather_slots(_node_rows(self.nb_w(x)), neighbours.sender)  # [R, D, T, C]
+        msg = (a.unsqueeze(-1) * sent).sum(dim=1)
         return msg.reshape(b, n, t_len, c).permute(0, 2, 1, 3)
 
 
@@ -322,11 +322,11 @@ class STGNIT(nn.Module):
         self.phi_ee = nn.Linear(4, c)
         self.phi_eoe = nn.Linear(4, c)
         if cfg.compensation == "paper":
-            self.GRU_vf = CompensationGRU(c, cfg.gru_hidden, cfg.compensation_bidirectional)
-            self.GRU_af = CompensationGRU(c, cfg.gru_hidden, cfg.compensation_bidirectional)
+            self.GRU_vf = StateReadoutGRU(c, cfg.gru_hidden, cfg.compensation_bidirectional)
+            self.GRU_af = StateReadoutGRU(c, cfg.gru_hidden, cfg.compensation_bidirectional)
         elif cfg.compensation == "fill":
-            self.GRU_vf = CompensatingGRU(c, cfg.gru_hidden)
-            self.GRU_af = CompensatingGRU(c, cfg.gru_hidden)
+            self.GRU_vf = GapFillGRU(c, cfg.gru_hidden)
+            self.GRU_af = GapFillGRU(c, cfg.gru_hidden)
         else:
             raise ValueError(f"compensation must be 'paper' or 'fill', got {cfg.compensation!r}")
         if cfg.adjacency == "channelled":
@@ -350,6 +350,15 @@ class STGNIT(nn.Module):
             nn.Linear(h, cfg.num_modes * 2),
         )
         self.ModeScorer = ModeScorer(2 * cfg.bigru_hidden, cfg.t_pred) if cfg.mode_head else None
+        if cfg.anchors:
+            # Anchored modes: the MLP decodes residuals, zero at initialisation (the network is the fitted fan).
+            nn.init.zeros_(self.MLP[-1].weight)
+            nn.init.zeros_(self.MLP[-1].bias)
+            angles = torch.tensor(cfg.anchor_angles(), dtype=torch.float32)
+            if cfg.anchor_learned:
+                self.anchor_angles = nn.Parameter(angles)
+            else:
+                self.register_buffer("anchor_angles", angles, persistent=False)
         if cfg.guess_mode is not None and not 0 <= cfg.guess_mode < cfg.num_modes:
             raise ValueError(f"guess_mode must be a mode index in [0, {cfg.num_modes}), got {cfg.guess_mode}")
 
@@ -374,11 +383,22 @@ class STGNIT(nn.Module):
         x, h_last = self.encode_nodes(_node_rows(features), _node_rows(codes))
         return x.reshape(b, n, t_len, -1).permute(0, 2, 1, 3), h_last.reshape(b, n, -1)
 
-    def encode_edges(self, features: torch.Tensor, codes: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
+    def node_inputs(self, batch: GraphBatch) -> torch.Tensor:
+        """``[B, T, N, 4]`` node features as the encoders see them: ``batch.features`` (scene frame), or with
+        ``agent_frame`` each node's own frame (:func:`core.motion.agent_node_features`)."""
+        if not self.config.agent_frame:
+            return batch.features
+        return agent_node_features(batch.features, batch.codes[..., 0] > 0, batch.fit_position, batch.heading, self.config.agent_scale)
+
+    def encode_edges(
+        self, features: torch.Tensor, codes: torch.Tensor, pairs: torch.Tensor, heading: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Edge embeddings compensated by ``GRU_af``: features/codes ``[B, T, N, 4]``, pairs ``[P, 3]`` -> ``[P, T, C]``.
 
         Each pair on its own (its two nodes only), so edges can be computed in
-        any grouping and reused.
+        any grouping and reused. ``features`` are in the scene frame (``batch.features``); with
+        ``agent_frame``, ``heading [B, N, 2]`` (``batch.heading``) turns each edge's relative
+        geometry into its receiver's frame (divided by ``agent_scale``).
         """
         n = features.shape[2]
         src, dst = pairs[:, 0] * n + pairs[:, 1], pairs[:, 0] * n + pairs[:, 2]  # flat node rows of i and j
@@ -387,6 +407,9 @@ class STGNIT(nn.Module):
         use_codes = self.config.use_codes
         # Without codes the edge features are not masked either: a gap is a plain zero pad.
         e = edge_features(take_rows(feat_rows, src), take_rows(feat_rows, dst), eo if use_codes else torch.ones_like(eo))
+        if self.config.agent_frame:
+            h = take_rows(heading.reshape(-1, 2), src)[:, None]  # [P, 1, 2] the receiver's heading
+            e = torch.cat([into_frame(e[..., :2], h), into_frame(e[..., 2:4], h)], dim=-1) / self.config.agent_scale
         edge_emb = self.phi_ee(e) * self.phi_eoe(eo) if use_codes else self.phi_ee(e)
         edge_obs = eo[..., 0] if use_codes else torch.ones_like(eo[..., 0])
         edges, _ = self.GRU_af(edge_emb, edge_obs, need_hidden=False)
@@ -426,20 +449,29 @@ class STGNIT(nn.Module):
         vel = batch.last_velocity if cfg.use_codes else batch.features[:, -1, :, 2:4]
         last_vel = vel.reshape(b * n, 2)
         last_pos = batch.last_position.reshape(b * n, 2)
+        motion = cfg.agent_frame or cfg.anchors
+        if motion:  # [R, 2] the fitted motion and frame of each node
+            fit_pos, fit_vel, heading = (getattr(batch, key).reshape(b * n, 2) for key in ("fit_position", "fit_velocity", "heading"))
+            turn, lag = batch.fit_turn.reshape(-1), batch.fit_lag.reshape(-1)
         if rows is not None:
             sel = rows.reshape(-1)
             dec, h, last_vel, last_pos = dec[sel], h[sel], last_vel[sel], last_pos[sel]
+            if motion:
+                fit_pos, fit_vel, heading, turn, lag = fit_pos[sel], fit_vel[sel], heading[sel], turn[sel], lag[sel]
         if cfg.decoder_skip:
             dec = torch.cat([dec, h.unsqueeze(1).expand(-1, cfg.t_pred, -1)], dim=-1)
         out, _ = self.BiGRU(dec)
         disp = self.MLP(out).reshape(-1, cfg.t_pred, k, 2)
-        if cfg.velocity_prior:
+        if motion:
+            paths, disp = self._motion_paths(disp, last_pos, last_vel, fit_pos, fit_vel, heading, turn, lag)
+        elif cfg.velocity_prior:
             disp = disp + last_vel[:, None, None, :]
         if self.ModeScorer is not None:
             logits = self.ModeScorer(out, disp.permute(0, 2, 1, 3))  # [R, K]
         else:
             logits = disp.new_zeros(disp.shape[0], k)
-        paths = torch.cumsum(disp, dim=1) + last_pos[:, None, None, :]  # [R, T_pred, K, 2]
+        if not motion:
+            paths = torch.cumsum(disp, dim=1) + last_pos[:, None, None, :]  # [R, T_pred, K, 2]
         if rows is not None:
             full = paths.new_zeros(b * n, cfg.t_pred, k, 2)
             full[sel] = paths
@@ -450,11 +482,42 @@ class STGNIT(nn.Module):
         paths = paths.reshape(b, n, cfg.t_pred, k, 2).permute(0, 3, 2, 1, 4)  # [B, K, T_pred, N, 2]
         return paths, logits.reshape(b, n, k).permute(0, 2, 1)
 
+    def _motion_paths(
+        self, disp: torch.Tensor, last_pos: torch.Tensor, last_vel: torch.Tensor, fit_pos: torch.Tensor, fit_vel: torch.Tensor,
+        heading: torch.Tensor, turn: torch.Tensor, lag: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Paths of :meth:`decode` with ``agent_frame`` and/or ``anchors``.
+
+        ``disp [R, T_pred, K, 2]`` the MLP's output (agent-frame units with ``agent_frame``, rotated back
+        and scaled here); the other arguments ``[R, 2]`` / ``[R]`` per decoded node. With ``anchors`` the
+        paths are the fitted fan (:func:`core.motion.fan_paths_torch`, from the fitted t0 position) plus the
+        summed residuals, else the summed displacements (+ the last velocity with ``velocity_prior``) from
+        the t0 position. Returns ``([R, T_pred, K, 2]`` paths, ``[R, T_pred, K, 2]`` their per-step
+        displacements as the mode scorer reads them: in the agent frame with ``agent_frame``).
+        """
+        cfg = self.config
+        hd = heading[:, None, None, :]
+        if cfg.agent_frame:
+            disp = out_of_frame(disp, hd) * cfg.agent_scale
+        if cfg.anchors:
+            turning = (turn, lag) if cfg.anchor_turn else (None, None)
+            paths = fan_paths_torch(fit_pos, fit_vel, self.anchor_angles.to(disp.dtype), cfg.t_pred, *turning) + torch.cumsum(disp, dim=1)
+            start = fit_pos
+        else:
+            if cfg.velocity_prior:
+                disp = disp + last_vel[:, None, None, :]
+            paths = torch.cumsum(disp, dim=1) + last_pos[:, None, None, :]
+            start = last_pos
+        steps = torch.diff(paths, dim=1, prepend=start[:, None, None, :].expand(-1, 1, paths.shape[2], -1))
+        if cfg.agent_frame:
+            steps = into_frame(steps, hd) / cfg.agent_scale
+        return paths, steps
+
     def forward(self, batch: GraphBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """Predicted positions ``[B, K, T_pred, N, 2]`` (scene-relative) and mode logits ``[B, K, N]``."""
-        x, h_last = self.encode_all_nodes(batch.features, batch.codes)
+        x, h_last = self.encode_all_nodes(self.node_inputs(batch), batch.codes)
         pairs = self.connected_pairs(batch)
-        edges = self.encode_edges(batch.features, batch.codes, pairs)
+        edges = self.encode_edges(batch.features, batch.codes, pairs, batch.heading)
         return self.decode(batch, x, h_last, edges, pairs)
 
 

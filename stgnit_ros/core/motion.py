@@ -158,3 +158,27 @@ def fan_paths_torch(
     vx, vy = velocity[:, None, None, 0], velocity[:, None, None, 1]
     disp = torch.stack([c * vx - s * vy, s * vx + c * vy], dim=-1)  # [R, T, K, 2]
     return position[:, None, None, :] + torch.cumsum(disp, dim=1)
+
+
+def into_frame(v: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
+    """Vectors ``v [..., 2]`` in the frame whose x axis is the unit ``heading [..., 2]`` (broadcasts)."""
+    c, s = heading[..., 0], heading[..., 1]
+    return torch.stack([c * v[..., 0] + s * v[..., 1], c * v[..., 1] - s * v[..., 0]], dim=-1)
+
+
+def out_of_frame(v: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`into_frame`: vectors given in the heading's frame, back in the outer frame."""
+    c, s = heading[..., 0], heading[..., 1]
+    return torch.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], dim=-1)
+
+
+def agent_node_features(
+    features: torch.Tensor, observed: torch.Tensor, origin: torch.Tensor, heading: torch.Tensor, scale: float
+) -> torch.Tensor:
+    """Node features ``[B, T, N, 4]`` (scene frame) -> each node's own frame: position relative to
+    ``origin [B, N, 2]`` and velocity, both turned into ``heading [B, N, 2]``'s frame and divided by
+    ``scale``. Unobserved steps (``observed [B, T, N]`` false) are plain zero pads in that frame."""
+    h = heading[:, None]
+    pos = into_frame(features[..., :2] - origin[:, None], h) * observed[..., None].to(features.dtype)
+    vel = into_frame(features[..., 2:4], h)
+    return torch.cat([pos, vel], dim=-1) / scale

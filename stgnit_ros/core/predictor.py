@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from stgnit_ros.config import OrderingConfig, StgnitConfig
-from stgnit_ros.core.graph import GraphBatch, SceneGraph, build_scene, collate, permute_scene
+from stgnit_ros.core.graph import MOTION_FIELDS, GraphBatch, SceneGraph, build_scene, collate, permute_scene
 from stgnit_ros.core.history import last_observed, prediction_condition
 from stgnit_ros.core.model import STGNIT, connected_pairs
 from stgnit_ros.core.obstacles import ObstacleNodes
@@ -110,6 +110,7 @@ def permute_batch(batch: GraphBatch, perm: torch.Tensor) -> GraphBatch:
         predict=_gather_nodes(batch.predict, perm, 1),
         last_position=_gather_nodes(batch.last_position, perm, 1),
         last_velocity=_gather_nodes(batch.last_velocity, perm, 1),
+        **{k: None if getattr(batch, k) is None else _gather_nodes(getattr(batch, k), perm, 1) for k in MOTION_FIELDS},
     )
 
 
@@ -225,12 +226,13 @@ class TwoPassPredictor:
         the pedestrian nodes and pedestrian-pedestrian edges are taken from there, only the rest is computed."""
         model = self.model
         feats, codes = batch.features, batch.codes
+        inputs = model.node_inputs(batch)  # the encoders' node features (the agent frame's with agent_frame)
         b, t_len, n, _ = feats.shape
         cfg = self.config.model
         pairs = connected_pairs(batch, cfg.edge_radius, cfg.obstacle_edge_radius, cfg.edge_radius_min_pedestrians, cfg.use_codes)
         if reuse is None:
-            nodes, hidden = model.encode_all_nodes(feats, codes)
-            return Encodings(nodes, hidden, pairs, model.encode_edges(feats, codes, pairs))
+            nodes, hidden = model.encode_all_nodes(inputs, codes)
+            return Encodings(nodes, hidden, pairs, model.encode_edges(feats, codes, pairs, batch.heading))
         old, source = reuse
         src = torch.as_tensor(source, dtype=torch.long, device=feats.device)
         nodes = feats.new_zeros(b, t_len, n, old.nodes.shape[-1])
@@ -240,7 +242,7 @@ class TwoPassPredictor:
         hidden[ped_b, ped_i] = old.hidden[src[ped_b], ped_i]
         ob_b, ob_i = torch.nonzero(batch.node_mask & batch.is_obstacle, as_tuple=True)
         if len(ob_b):
-            x, h = model.encode_nodes(feats[ob_b, :, ob_i], codes[ob_b, :, ob_i])
+            x, h = model.encode_nodes(inputs[ob_b, :, ob_i], codes[ob_b, :, ob_i])
             nodes[ob_b, :, ob_i] = x
             hidden[ob_b, ob_i] = h
         obst = batch.is_obstacle
@@ -250,7 +252,7 @@ class TwoPassPredictor:
         kept = lookup[old.pairs[:, 0]] >= 0
         old_pairs = old.pairs[kept].clone()
         old_pairs[:, 0] = lookup[old_pairs[:, 0]]
-        edges = torch.cat([old.edges[kept], model.encode_edges(feats, codes, new_pairs)])
+        edges = torch.cat([old.edges[kept], model.encode_edges(feats, codes, new_pairs, batch.heading)])
         return Encodings(nodes, hidden, torch.cat([old_pairs, new_pairs]), edges)
 
     def _pass(

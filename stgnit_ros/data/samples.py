@@ -8,7 +8,9 @@ applied to the collated batch, vectorised over the scenes
 DBSCAN clusters (who sits next to whom) do not change under rotation, only the
 sequence in which the clusters are laid out (by x, then y) would. Optional extra history gaps (``gap_prob``: each
 observation dropped with that probability) make the graph random, so those
-samples are rebuilt each time and not cached.
+samples are rebuilt each time and not cached; so are those with history jitter
+(``jitter``: Gaussian noise of that standard deviation, metres, on every observed
+history position, futures untouched, so the network learns to smooth a tracker's noise).
 
 Obstacle nodes during training are chosen as at inference: the model's own
 first pass (no gradient) predicts every scene with a map; occupied cells within
@@ -56,11 +58,13 @@ class TrainingSamples:
         obstacles: ObstacleConfig,
         gap_prob: float = 0.0,
         seed: int = 0,
+        jitter: float = 0.0,
     ) -> None:
         self.windows = windows
         self.ordering = ordering
         self.obstacle_cache = ObstacleCache(obstacles)
         self.gap_prob = gap_prob
+        self.jitter = jitter
         self.rng = np.random.default_rng(seed)
         self._cache: dict[int, tuple[SceneGraph, np.ndarray, np.ndarray, np.ndarray]] = {}
 
@@ -88,11 +92,13 @@ class TrainingSamples:
             return self._cache[i]
         w = self.windows[i]
         hist, predict = self._with_gaps(w)
+        if self.jitter > 0:
+            hist = hist + self.rng.normal(0.0, self.jitter, hist.shape)  # NaN gaps stay NaN
         keep = observed_mask(hist).any(axis=0)
         hist, predict, future = hist[:, keep], predict[keep], w.future[:, keep]
         scene, _ = prepare_scene(hist, predict, self.ordering, None, future)
         item = (scene, hist, predict, future)
-        if self.gap_prob <= 0:
+        if self.gap_prob <= 0 and self.jitter <= 0:
             self._cache[i] = item
         return item
 
@@ -160,6 +166,15 @@ def augment_batch(batch: GraphBatch, angles: np.ndarray, flips: np.ndarray, scal
         return torch.einsum("bij,bnj->bni", rot, flat).reshape(shape)
 
     feats = torch.cat([apply(batch.features[..., :2]), apply(batch.features[..., 2:4])], dim=-1)
+    motion = {}
+    if batch.fit_position is not None:  # the fitted motion and frames turn with the scene; a mirror reverses turns
+        unit = rot / torch.linalg.norm(rot[:, :, 0], dim=-1)[:, None, None]  # headings stay unit vectors
+
+        def turn(v: torch.Tensor) -> torch.Tensor:
+            return torch.einsum("bij,bnj->bni", unit, v)
+
+        motion = {"fit_position": apply(batch.fit_position), "fit_velocity": apply(batch.fit_velocity), "heading": turn(batch.heading),
+                  "fit_turn": batch.fit_turn * sign[:, None], "fit_lag": batch.fit_lag}
     return GraphBatch(
         features=feats,
         codes=batch.codes,
@@ -170,4 +185,5 @@ def augment_batch(batch: GraphBatch, angles: np.ndarray, flips: np.ndarray, scal
         last_velocity=apply(batch.last_velocity),
         future=None if batch.future is None else apply(batch.future),
         future_mask=batch.future_mask,
+        **motion,
     )
