@@ -162,7 +162,8 @@ def train(
     sensor = tcfg.sim_sensor_view
     train_w = training_windows(training_recordings(dataset, data_root, test_scene, "train", cache_dir), tcfg.mode, stride, sensor)
     val_w = training_windows(training_recordings(dataset, data_root, test_scene, "val", cache_dir), tcfg.mode, stride, sensor)
-    train_set = TrainingSamples(train_w, cfg.ordering, cfg.obstacles, gap_prob=tcfg.augment_gap_prob, seed=tcfg.seed + par.rank)
+    train_set = TrainingSamples(train_w, cfg.ordering, cfg.obstacles, gap_prob=tcfg.augment_gap_prob, seed=tcfg.seed + par.rank,
+                                 jitter=tcfg.augment_jitter)
     val_set = TrainingSamples(val_w, cfg.ordering, cfg.obstacles)
     model = STGNIT(cfg.model).to(tcfg.device)
     net = DDP(model, find_unused_parameters=True) if par.world > 1 else model
