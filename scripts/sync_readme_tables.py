@@ -1,78 +1,356 @@
-"""Copy the result tables of ``docs/results/eth_ucy.md`` (written by ``stgnit-eval``) into README.md.
+"""Write every figure of the user docs from its results file.
 
-Usage: .venv/bin/python scripts/sync_readme_tables.py [--check]
+Usage:
+    .venv/bin/python scripts/sync_readme_tables.py            # rewrite the generated blocks in place
+    .venv/bin/python scripts/sync_readme_tables.py --check    # exit 1 (and name them) if any block is stale
+    .venv/bin/python scripts/sync_readme_tables.py --measure-clone   # measure a fresh clone, write its results file
 
-Each README section below holds copies of tables of an eth_ucy.md section (the n-th table of one
-to the n-th of the other, optionally only the rows of one condition); everything else in the
-README is left as it is. ``--check`` exits 1 when the README is out of date, changing nothing.
+A generated block in a Markdown file (README.md, docs/*.md) is
+
+    <!-- generated: NAME -->
+    ...lines written by BLOCKS[NAME]...
+    <!-- /generated -->
+
+Everything between the two markers is replaced by what ``BLOCKS[NAME](repo)`` returns, read from
+the results files named in its first line (``stgnit-eval``'s JSON, the bag replays' JSON,
+``stgnit-bench``'s results, the shipped checkpoints' stored recipes, the clone measurement).
+Text outside the blocks is never touched. ``test/unit/test_doc_figures.py`` fails when a block
+differs from what its files give, and when a measured figure stands outside a block.
 """
 
 from __future__ import annotations
 
+import json
 import re
+import subprocess
 import sys
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
-#: (README heading, eth_ucy.md heading, [(README table index, eth_ucy.md table index, condition or None)])
-SECTIONS = [
-    ("### ETH/UCY, leave-one-scene-out (Table 1)", "## Table 1", [(0, 0, None), (1, 1, None)]),
-    ("### Top-ranked mode (K = 1)", "## Top-ranked mode (ADE_1/FDE_1)", [(0, 0, None)]),
-    ("### Top-ranked mode (K = 1)", "## Reliability of the top mode (scenes pooled)", [(1, 0, "p")]),
-    ("### Goals (issue 9)", "## Goals", [(0, 0, None)]),
-    ("### Ablations (minADE_3/minFDE_3)", "## Ablations (minADE_3/minFDE_3)", [(0, 0, None)]),
-    ("### Predicted points inside occupied cells (all K modes, scored pedestrians)",
-     "## Predicted points inside occupied cells (all K modes, scored pedestrians)", [(0, 0, None)]),
-]
+#: Markdown files that may hold generated blocks.
+DOC_FILES = ("README.md", "docs/*.md")
+BEGIN = re.compile(r"^<!-- generated: ([a-z0-9_-]+) -->$")
+END = "<!-- /generated -->"
+
+ETH_UCY = "docs/results/eth_ucy.json"
+SIM = "docs/results/sim.json"
+BAGS = ("sim_doorway", "sim_kiosk", "sim_columns")
+BENCH = "docs/results/bench/v2/bench_round7-results.json"
+BENCH_LOG = "docs/results/bench/v2/bench_round7.txt"
+CLONE = "docs/results/clone_size.json"
+SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
+CONDITIONS = ("f", "p", "p-c")
+LOSO_WEIGHTS = tuple(f"stgnit_{s}.pt" for s in SCENES)
+DEFAULT_WEIGHTS = "stgnit_all.pt"
 
 
-def section(lines: list[str], heading: str) -> tuple[int, int]:
-    """``[start, end)`` line range of the section under ``heading`` (to the next heading of its level or above)."""
-    start = lines.index(heading)
-    level = len(heading) - len(heading.lstrip("#"))
-    for k in range(start + 1, len(lines)):
-        m = re.match(r"^(#+) ", lines[k])
-        if m and len(m.group(1)) <= level:
-            return start, k
-    return start, len(lines)
+def load_json(repo: Path, rel: str) -> Any:
+    return json.loads((repo / rel).read_text())
 
 
-def tables(lines: list[str], lo: int, hi: int) -> list[tuple[int, int]]:
-    """``[start, end)`` line ranges of the Markdown tables in ``lines[lo:hi]``."""
-    found, k = [], lo
-    while k < hi:
-        if lines[k].startswith("|"):
-            j = k
-            while j < hi and lines[j].startswith("|"):
-                j += 1
-            found.append((k, j))
-            k = j
-        else:
-            k += 1
-    return found
+def pair(ade: float, fde: float) -> str:
+    return f"{ade:.2f}/{fde:.2f}"
 
 
-def sync(readme: list[str], source: list[str]) -> list[str]:
-    out = list(readme)
-    for r_head, s_head, pairs in SECTIONS:
-        for r_idx, s_idx, cond in pairs:
-            s_lo, s_hi = tables(source, *section(source, s_head))[s_idx]
-            rows = source[s_lo:s_hi]
-            if cond is not None:
-                rows = rows[:2] + [r for r in rows[2:] if r.split("|")[1].strip() == cond]
-            r_lo, r_hi = tables(out, *section(out, r_head))[r_idx]
-            out[r_lo:r_hi] = rows
+def ratio(a: float, b: float) -> str:
+    return f"{a / b:.3f}"
+
+
+def source_line(*files: str) -> str:
+    return "Source: " + ", ".join(f"`{f}`" for f in files) + "."
+
+
+def learned_only(models: dict, cond: str, scene: str) -> dict:
+    """The network's own second pass: ``stgnit_no_stop`` where the scene has a map, else ``stgnit`` (identical there)."""
+    return models.get("stgnit_no_stop", {}).get(cond, {}).get(scene) or models["stgnit"][cond][scene]
+
+
+def mean_of(rows: list[dict], key: str) -> float:
+    return sum(r[key] for r in rows) / len(rows)
+
+
+# --- accuracy -------------------------------------------------------------------------------------
+
+
+def block_accuracy(repo: Path) -> list[str]:
+    """The one accuracy table: ETH/UCY five-scene mean, the simulated test scenes, the bundled bags."""
+    bag_files = [f"docs/results/{b}.json" for b in BAGS]
+    lines = [
+        source_line(ETH_UCY, SIM, *bag_files),
+        "",
+        "| test set | condition | STGN-IT minADE_3/minFDE_3 | network alone (no stop layer) | first path ADE_1/FDE_1 "
+        "| CVM ADE/FDE | CVM-3 minADE_3/minFDE_3 | scored (incomplete history) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    ev = load_json(repo, ETH_UCY)
+    m = ev["models"]
+    for cond in CONDITIONS:
+        s, cv, c3 = m["stgnit"][cond]["avg"], m["cvm"][cond]["avg"], m["cvm3"][cond]["avg"]
+        lo = [learned_only(m, cond, sc) for sc in SCENES]
+        n_inc = sum(ev["incomplete"][cond][sc] for sc in SCENES)
+        lines.append(
+            f"| ETH/UCY, mean of 5 scenes | `{cond}` | {pair(s['ade'], s['fde'])} | {pair(mean_of(lo, 'ade'), mean_of(lo, 'fde'))} "
+            f"| {pair(s['ade1'], s['fde1'])} | {pair(cv['ade'], cv['fde'])} | {pair(c3['ade'], c3['fde'])} | {s['n']} ({n_inc}) |"
+        )
+    sim = load_json(repo, SIM)
+    m = sim["models"]
+    for cond in CONDITIONS:
+        s, cv, c3, lo = m["stgnit"][cond]["sim"], m["cvm"][cond]["sim"], m["cvm3"][cond]["sim"], learned_only(m, cond, "sim")
+        label = "`p-c` (sensor view)" if cond == "p-c" else f"`{cond}`"
+        lines.append(
+            f"| simulated scenes (walls, doorways, kiosks) | {label} | {pair(s['ade'], s['fde'])} | {pair(lo['ade'], lo['fde'])} "
+            f"| {pair(s['ade1'], s['fde1'])} | {pair(cv['ade'], cv['fde'])} | {pair(c3['ade'], c3['fde'])} "
+            f"| {s['n']} ({sim['incomplete'][cond]['sim']}) |"
+        )
+    for bag, rel in zip(BAGS, bag_files):
+        r = load_json(repo, rel)
+        lines.append(
+            f"| bag `{bag}`, replayed through the node | live tracks | {pair(r['ade'], r['fde'])} | - "
+            f"| {pair(r['ade1'], r['fde1'])} | {pair(r['cv']['ade'], r['cv']['fde'])} | {pair(r['cvm3']['ade'], r['cvm3']['fde'])} "
+            f"| {r['n']} ({r['n_incomplete']}) |"
+        )
+    return lines
+
+
+def block_accuracy_ratios(repo: Path) -> list[str]:
+    """Five-scene ratios to the baselines, the top path per scene, the share of points in walls on hotel."""
+    ev = load_json(repo, ETH_UCY)
+    m = ev["models"]
+    parts = []
+    for cond in CONDITIONS:
+        s, cv, c3 = m["stgnit"][cond]["avg"], m["cvm"][cond]["avg"], m["cvm3"][cond]["avg"]
+        parts.append(
+            f"`{cond}` {ratio(s['ade'], c3['ade'])} / {ratio(s['fde'], c3['fde'])} x CVM-3 (minADE_3 / minFDE_3), "
+            f"{ratio(s['ade1'], cv['ade'])} / {ratio(s['fde1'], cv['fde'])} x CVM (ADE_1 / FDE_1)"
+        )
+    per_scene = ", ".join(f"{sc} {ratio(m['stgnit']['p'][sc]['ade1'], m['cvm']['p'][sc]['ade'])}" for sc in SCENES)
+    io = ev["inside_obstacles"]["hotel"]
+    shares = "; ".join(
+        f"`{c}` {100 * io['stgnit'][c]:.2f} % (network alone {100 * io['stgnit_no_stop'][c]:.2f} %, "
+        f"ground truth {100 * io['ground_truth'][c]:.2f} %)"
+        for c in CONDITIONS
+    )
+    return [
+        f"- Five-scene mean against the baselines (`{ETH_UCY}`): " + "; ".join(parts) + ".",
+        f"- First path ADE_1 against CVM per scene in `p`: {per_scene}.",
+        f"- Predicted points (all modes) inside occupied cells on hotel, the scene with the most map: {shares}.",
+    ]
+
+
+def block_demo_caption(repo: Path) -> list[str]:
+    rel = "docs/results/sim_doorway.json"
+    r = load_json(repo, rel)
+    return [
+        f"*The bundled bag `sim_doorway` replayed through the node (`make demo`; figures from `{rel}`): "
+        f"histories with their occlusion gaps, three predicted paths per person, obstacle nodes over the map. "
+        f"{r['n']} predictions scored, {r['n_incomplete']} of them ({100 * r['n_incomplete'] / r['n']:.0f} %) "
+        f"for people whose history has gaps; minADE_3 {r['ade']:.2f} m against {r['cvm3']['ade']:.2f} m for CVM-3 "
+        f"and {r['cv']['ade']:.2f} m for constant velocity.*"
+    ]
+
+
+# --- speed ----------------------------------------------------------------------------------------
+
+
+def bench_header(repo: Path, rel: str) -> dict[str, str]:
+    out = {}
+    for line in (repo / rel).read_text().splitlines():
+        for key in ("machine", "date"):
+            if line.startswith(key + ": "):
+                out[key] = line[len(key) + 2 :].strip()
     return out
 
 
-def main() -> None:
-    readme_path = REPO / "README.md"
-    readme = readme_path.read_text().splitlines()
-    new = sync(readme, (REPO / "docs/results/eth_ucy.md").read_text().splitlines())
-    if "--check" in sys.argv[1:]:
-        sys.exit(0 if new == readme else 1)
-    readme_path.write_text("\n".join(new) + "\n")
+def block_speed(repo: Path) -> list[str]:
+    rows = load_json(repo, BENCH)
+    head = bench_header(repo, BENCH_LOG)
+    by = {(r["model"], r["n"], r["map"], r["threads"]): r for r in rows}
+
+    def cell(model: str, n: int, mp: bool, th: int) -> str:
+        r = by.get((model, n, mp, th))
+        return f"{r['p50_ms']:.1f} / {r['p99_ms']:.1f}" if r else "-"
+
+    lines = [
+        source_line(BENCH, BENCH_LOG) + f" `make bench` on {head.get('machine', '?')}, {head.get('date', '?')}; "
+        "one timer tick end to end (both passes, both output messages), p50 / p99 ms over 200 ticks.",
+        "",
+        "| pedestrians | map | STGN-IT, 1 thread | STGN-IT, 2 threads | first pass only, 1 thread | CVM, 1 thread | peak RSS MB |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for mp in (False, True):
+        for n in sorted({r["n"] for r in rows}):
+            if (n in (25, 100)) or ("stgnit", n, mp, 1) not in by:
+                continue
+            lines.append(
+                f"| {n} | {'yes' if mp else 'no'} | {cell('stgnit', n, mp, 1)} | {cell('stgnit', n, mp, 2)} "
+                f"| {cell('stgnit_first_pass', n, mp, 1)} | {cell('cvm', n, mp, 1)} | {by[('stgnit', n, mp, 1)]['peak_rss_mb']:.0f} |"
+            )
+    goals = []
+    for n, limit in ((50, 50.0), (200, 250.0)):
+        for th in (1, 2):
+            r = by.get(("stgnit", n, True, th))
+            if r:
+                goals.append(f"{n} with a map on {th} thread{'s' if th > 1 else ''} {r['p99_ms']:.1f} ms "
+                             f"({'met' if r['p99_ms'] <= limit else 'missed'}; goal {limit:.0f})")
+    lines += ["", "Goal p99: " + ", ".join(goals) + "."]
+    return lines
+
+
+# --- training recipe ------------------------------------------------------------------------------
+
+
+def checkpoint_chain(path: Path) -> tuple[dict, list[dict]]:
+    """``(config, [meta of each run, first run first])`` of a checkpoint's warm-start chain."""
+    import torch
+
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    chain, meta = [], ck["meta"]
+    while meta:
+        chain.append(meta)
+        meta = (meta.get("init") or {}).get("meta")
+    return ck["config"], chain[::-1]
+
+
+def block_training(repo: Path) -> list[str]:
+    """Minutes behind the shipped weights and the recipe values that readers ask for, from the checkpoints."""
+    weights = repo / "stgnit_ros/weights"
+    loso = [checkpoint_chain(weights / w) for w in LOSO_WEIGHTS]
+    cfg_all, chain_all = checkpoint_chain(weights / DEFAULT_WEIGHTS)
+    minutes = [sum(m["train"]["max_minutes"] for m in chain) for _, chain in loso]
+    last = loso[0][1][-1]["train"]
+    fds = sorted({cfg["ordering"]["fd"] for cfg, _ in loso} | {cfg_all["ordering"]["fd"]})
+    strides = sorted({chain[-1]["train"]["sim_window_stride"] for _, chain in loso})
+    return [
+        "Source: the recipes stored in `stgnit_ros/weights/*.pt` (`meta`, one entry per warm-started run). "
+        f"Training minutes behind the shipped weights, one CPU thread: {min(minutes)}-{max(minutes)} per "
+        f"leave-one-scene-out model over {len(loso[0][1])} warm-started runs, "
+        f"{sum(m['train']['max_minutes'] for m in chain_all)} for the default model over {len(chain_all)}. "
+        f"Their last run: dataset `{loso[0][1][-1]['dataset']}`, `train.sim_window_stride` "
+        f"{', '.join(str(s) for s in strides)}, `train.sim_sensor_view` {str(last['sim_sensor_view']).lower()}, "
+        f"`train.ema_decay` {last['ema_decay']}, lr {last['lr']}, batch {last['batch_size']}; "
+        f"DBSCAN `ordering.fd` {', '.join(f'{x:g}' for x in fds)} (positions only), `ordering.ad` {cfg_all['ordering']['ad']:g} m.",
+    ]
+
+
+#: The decoder sweep's runs (docs/results/sweep/README.md): velocity prior, decoder skip, DBSCAN fd.
+SWEEP = {"A": ("on", "on", 1), "B": ("off", "off", 1), "C": ("on", "on", 0), "D": ("on", "off", 1)}
+
+
+def block_sweep(repo: Path) -> list[str]:
+    lines = [
+        source_line(*(f"docs/results/sweep/{run}.log.jsonl" for run in SWEEP)),
+        "",
+        "| run | velocity prior | decoder skip | DBSCAN fd | validation minADE_3 after each epoch |",
+        "|---|---|---|---|---|",
+    ]
+    for run, (prior, skip, fd) in SWEEP.items():
+        rows = [json.loads(x) for x in (repo / f"docs/results/sweep/{run}.log.jsonl").read_text().splitlines() if x.strip()]
+        figures = ", ".join(f"{r['val_ade']:.3f}" for r in rows)
+        lines.append(f"| {run} | {prior} | {skip} | {fd} | {figures} |")
+    return lines
+
+
+# --- repository ------------------------------------------------------------------------------------
+
+
+def measure_clone(repo: Path) -> dict:
+    """Clone ``repo`` afresh into a temporary folder and measure it (``du``, KiB)."""
+    def du(path: Path, *extra: str) -> int:
+        return int(subprocess.run(["du", "-sk", *extra, str(path)], check=True, capture_output=True, text=True).stdout.split()[0])
+
+    head = subprocess.run(["git", "-C", str(repo), "rev-parse", "--short", "HEAD"], check=True, capture_output=True, text=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        dst = Path(tmp) / "clone"
+        subprocess.run(["git", "clone", "--quiet", "--no-local", str(repo), str(dst)], check=True)
+        return {"commit": head.stdout.strip(), "git_kib": du(dst / ".git"), "checkout_kib": du(dst, "--exclude=.git"),
+                "total_kib": du(dst)}
+
+
+def block_clone_size(repo: Path) -> list[str]:
+    c = load_json(repo, CLONE)
+    return [
+        f"A fresh `git clone` is {c['total_kib'] / 1024:.0f} MB: {c['git_kib'] / 1024:.0f} MB of history "
+        f"(`.git`, most of it training checkpoints committed before the policy in `checkpoints/README.md`) and "
+        f"{c['checkout_kib'] / 1024:.0f} MB of files (measured at commit {c['commit']}: `{CLONE}`, "
+        "`scripts/sync_readme_tables.py --measure-clone`; "
+        "`git clone --depth 1` fetches only the files).",
+    ]
+
+
+BLOCKS: dict[str, Callable[[Path], list[str]]] = {
+    "accuracy": block_accuracy,
+    "accuracy-ratios": block_accuracy_ratios,
+    "demo-caption": block_demo_caption,
+    "speed": block_speed,
+    "training": block_training,
+    "clone-size": block_clone_size,
+    "sweep": block_sweep,
+}
+
+
+# --- the blocks in the files ----------------------------------------------------------------------
+
+
+def doc_files(repo: Path) -> list[Path]:
+    out: list[Path] = []
+    for pattern in DOC_FILES:
+        out += sorted(repo.glob(pattern))
+    return out
+
+
+def render(lines: list[str], repo: Path, blocks: dict[str, Callable[[Path], list[str]]] | None = None) -> tuple[list[str], list[str]]:
+    """``(new lines, names of the blocks that changed)``; raises ``ValueError`` on an unknown or unclosed block."""
+    blocks = BLOCKS if blocks is None else blocks
+    out, changed, k = [], [], 0
+    while k < len(lines):
+        m = BEGIN.match(lines[k])
+        out.append(lines[k])
+        k += 1
+        if not m:
+            continue
+        name = m.group(1)
+        if name not in blocks:
+            raise ValueError(f"unknown generated block {name!r}")
+        try:
+            end = lines.index(END, k)
+        except ValueError:
+            raise ValueError(f"generated block {name!r} is not closed with {END!r}") from None
+        new = blocks[name](repo)
+        if new != lines[k:end]:
+            changed.append(name)
+        out += new
+        k = end
+    return out, changed
+
+
+def stale(repo: Path = REPO) -> dict[str, list[str]]:
+    """``{file: [stale block names]}`` over the doc files; empty when every block matches its results files."""
+    found = {}
+    for path in doc_files(repo):
+        _, changed = render(path.read_text().splitlines(), repo)
+        if changed:
+            found[str(path.relative_to(repo))] = changed
+    return found
+
+
+def main(argv: list[str]) -> int:
+    if "--measure-clone" in argv:
+        (REPO / CLONE).write_text(json.dumps(measure_clone(REPO), indent=1) + "\n")
+    if "--check" in argv:
+        found = stale(REPO)
+        for name, blocks in found.items():
+            print(f"{name}: stale generated blocks {', '.join(blocks)} (run scripts/sync_readme_tables.py)")
+        return 1 if found else 0
+    for path in doc_files(REPO):
+        new, changed = render(path.read_text().splitlines(), REPO)
+        if changed:
+            path.write_text("\n".join(new) + "\n")
+            print(f"{path.relative_to(REPO)}: {', '.join(changed)}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main(sys.argv[1:]))
