@@ -73,7 +73,7 @@ def test_every_readme_block_has_content() -> None:
 
 def test_an_edited_figure_fails_the_check() -> None:
     """Catches a comparison that does not look at the figures (the check must see a changed digit)."""
-    lines = (REPO / "README.md").read_text().splitlines()
+    lines, _ = sync.render((REPO / "README.md").read_text().splitlines(), REPO)  # current, whatever the file holds
     start = lines.index("<!-- generated: accuracy -->")
     row = next(k for k in range(start, len(lines)) if lines[k].startswith("| ETH/UCY"))
     edited = list(lines)
@@ -95,7 +95,8 @@ def test_a_changed_results_file_fails_the_check(tmp_path: Path) -> None:
     data["models"]["stgnit"]["p"]["avg"]["ade"] += 0.05
     (tmp_path / rel).write_text(json.dumps(data))
     blocks = dict(sync.BLOCKS, training=lambda _repo: sync.BLOCKS["training"](REPO))  # the weights stay in REPO
-    _, changed = sync.render((REPO / "README.md").read_text().splitlines(), tmp_path, blocks)
+    current, _ = sync.render((REPO / "README.md").read_text().splitlines(), REPO)
+    _, changed = sync.render(current, tmp_path, blocks)
     assert set(changed) == {"accuracy", "accuracy-ratios"}
 
 
