@@ -45,8 +45,8 @@ from torch import nn
 
 from stgnit_ros.config import ModelConfig
 from stgnit_ros.core.graph import GraphBatch, ObservationCodes, edge_features
-from stgnit_ros.core.neighbours import Neighbours
 from stgnit_ros.core.motion import agent_node_features, fan_paths_torch, into_frame, out_of_frame
+from stgnit_ros.core.neighbours import Neighbours
 
 
 class GapFillGRU(nn.Module):
@@ -421,7 +421,7 @@ class STGNIT(nn.Module):
         x: torch.Tensor,
         h_last: torch.Tensor,
         edges: torch.Tensor,
-        pairs: torch.Tensor,
+        neighbours: Neighbours,
         rows: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """ST-GCN, TECN, decoder and mode scorer.
@@ -430,7 +430,8 @@ class STGNIT(nn.Module):
             batch: the scenes (node order as the network sees it).
             x: ``[B, T, N, C]`` node embeddings from :meth:`encode_nodes`, same order.
             h_last: ``[B, N, H]`` last ``GRU_vf`` hidden states, same order.
-            edges: ``[P, T, C]`` from :meth:`encode_edges`; pairs: ``[P, 3]`` (b, i, j) in that order (any pair order).
+            edges: ``[P, T, C]`` from :meth:`encode_edges`; neighbours: each node's incoming edges (rows of
+                ``edges``) in this node order (:func:`neighbours_from_pairs`, :func:`core.neighbours.neighbour_slots`).
             rows: ``[B, N]`` bool, the nodes to decode (the decoder is per node); others are 0. None = all.
 
         Returns:
@@ -441,7 +442,7 @@ class STGNIT(nn.Module):
         b, _, n, _ = x.shape
         k = cfg.num_modes
         x = x * batch.node_mask[:, None, :, None]
-        y = self.STGCN(x, edges, pairs) * batch.node_mask[:, None, :, None]
+        y = self.STGCN(x, edges, neighbours) * batch.node_mask[:, None, :, None]
         z = self.TECN(y.permute(0, 1, 3, 2), batch.node_mask)  # [B, T_pred, n_de, N]
         dec = z.permute(0, 3, 1, 2).reshape(b * n, cfg.t_pred, -1)
         h = h_last.reshape(b * n, -1)
@@ -515,10 +516,20 @@ class STGNIT(nn.Module):
 
     def forward(self, batch: GraphBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """Predicted positions ``[B, K, T_pred, N, 2]`` (scene-relative) and mode logits ``[B, K, N]``."""
-        x, h_last = self.encode_all_nodes(self.node_inputs(batch), batch.codes)
+        x, h_last = self.encode_batch_nodes(batch)
         pairs = self.connected_pairs(batch)
-        edges = self.encode_edges(batch.features, batch.codes, pairs, batch.heading)
-        return self.decode(batch, x, h_last, edges, pairs)
+        edges = self.encode_batch_edges(batch, pairs)
+        b, n = batch.node_mask.shape
+        return self.decode(batch, x, h_last, edges, neighbours_from_pairs(pairs, b, n))
+
+    # -- the stages on a whole batch (the predictor, training and the ONNX export call these) --
+    def encode_batch_nodes(self, batch: GraphBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every node of ``batch`` encoded: ``([B, T, N, C]`` embeddings, ``[B, N, H]`` last hidden states)."""
+        return self.encode_all_nodes(self.node_inputs(batch), batch.codes)
+
+    def encode_batch_edges(self, batch: GraphBatch, pairs: torch.Tensor) -> torch.Tensor:
+        """The edges ``pairs [P, 3]`` (b, i, j) of ``batch`` encoded: ``[P, T, C]``."""
+        return self.encode_edges(batch.features, batch.codes, pairs, batch.heading)
 
 
 def _node_rows(t: torch.Tensor) -> torch.Tensor:
@@ -537,12 +548,11 @@ def connected_pairs(
     Without ``use_codes`` (the ablation) no observation state is used here either: every step counts,
     a gap being its zero-padded position."""
     m = batch.node_mask
-    valid = m.unsqueeze(-1) & m.unsqueeze(-2)
     n = m.shape[1]
-    valid &= ~torch.eye(n, dtype=torch.bool, device=m.device)
+    idx = torch.arange(n, device=m.device)
     obst = batch.is_obstacle
     with_obstacle = obst.unsqueeze(-1) | obst.unsqueeze(-2)  # [B, N, N]
-    valid &= ~(obst.unsqueeze(-1) & obst.unsqueeze(-2))
+    valid = m.unsqueeze(-1) & m.unsqueeze(-2) & (idx[:, None] != idx[None, :]) & ~(obst.unsqueeze(-1) & obst.unsqueeze(-2))
     if obstacle_radius is None:
         obstacle_radius = radius
     if radius is not None or obstacle_radius is not None:
@@ -558,7 +568,7 @@ def connected_pairs(
             limit = torch.where(crowded[:, None, None], limit, inf)
         both = seen.unsqueeze(-1) & seen.unsqueeze(-2)
         near = ((d <= limit.unsqueeze(1)) & both).any(dim=1) | torch.isinf(limit)  # no limit: every pair, seen together or not
-        valid &= near
+        valid = valid & near
     return valid.nonzero()
 
 

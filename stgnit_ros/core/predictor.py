@@ -30,7 +30,7 @@ import torch
 from stgnit_ros.config import OrderingConfig, StgnitConfig
 from stgnit_ros.core.graph import MOTION_FIELDS, GraphBatch, SceneGraph, build_scene, collate, permute_scene
 from stgnit_ros.core.history import last_observed, prediction_condition
-from stgnit_ros.core.model import STGNIT, connected_pairs
+from stgnit_ros.core.model import STGNIT, connected_pairs, neighbours_from_pairs
 from stgnit_ros.core.obstacles import ObstacleNodes
 from stgnit_ros.core.ordering import dbscan_order
 from stgnit_ros.core.stopping import stop_at_obstacles
@@ -286,7 +286,8 @@ class TwoPassPredictor:
             pairs = enc.pairs
             pairs_m = torch.stack([pairs[:, 0], inv_t[pairs[:, 0], pairs[:, 1]], inv_t[pairs[:, 0], pairs[:, 2]]], dim=1)
             nodes_m, hidden_m = _gather_nodes(enc.nodes, perm_t, 2), _gather_nodes(enc.hidden, perm_t, 1)
-            out, logits = self.model.decode(ordered, nodes_m, hidden_m, enc.edges, pairs_m, rows=ordered.predict & ordered.node_mask)
+            neighbours = neighbours_from_pairs(pairs_m, *ordered.node_mask.shape)
+            out, logits = self.model.decode(ordered, nodes_m, hidden_m, enc.edges, neighbours, rows=ordered.predict & ordered.node_mask)
             out = out.cpu().numpy().astype(np.float64)  # [B, K, T_pred, N, 2], model order
             probs = torch.softmax(logits, dim=1).cpu().numpy().astype(np.float64)  # [B, K, N]
         t4 = time.perf_counter()

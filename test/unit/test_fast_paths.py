@@ -1,6 +1,6 @@
 """The inference shortcuts give the outputs of the straightforward computation (within 1e-5).
 
-Shortcuts: ``CompensatingGRU.fast`` (the first network's compensation, ``compensation="fill"``:
+Shortcuts: ``GapFillGRU.fast`` (the first network's compensation, ``compensation="fill"``:
 blocks of rows, ``h = 0`` folded into the first step, no last update for edges), the scalar
 ST-GCN's sparse messages, and the predictor's pass 2 reusing pass 1's pedestrian nodes and
 pedestrian-pedestrian edges (for the current default network and the first one). The reference is the
@@ -20,7 +20,7 @@ import torch
 from stgnit_ros.config import LEGACY_MODEL, ModelConfig, StgnitConfig
 from stgnit_ros.core.graph import collate
 from stgnit_ros.core.history import prediction_condition
-from stgnit_ros.core.model import STGNIT, CompensatingGRU
+from stgnit_ros.core.model import STGNIT, GapFillGRU
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.ordering import inverse_permutation
 from stgnit_ros.core.predictor import TwoPassPredictor, prepare_scene
@@ -99,9 +99,9 @@ def test_two_pass_predictor_equals_the_definition(variant: str) -> None:
     torch.manual_seed(1)
     model_cfg = ModelConfig(velocity_prior=variant == "velocity_prior", use_codes=variant != "no_codes",
                             compensation_bidirectional=variant == "bidirectional")
-    if variant.startswith("legacy"):  # the first network: CompensatingGRU.fast at inference, scalar adjacency, no mode head
+    if variant.startswith("legacy"):  # the first network: GapFillGRU.fast at inference, scalar adjacency, no mode head
         model_cfg = replace(model_cfg, **LEGACY_MODEL)
-        assert isinstance(STGNIT(model_cfg).GRU_vf, CompensatingGRU)
+        assert isinstance(STGNIT(model_cfg).GRU_vf, GapFillGRU)
     config = StgnitConfig(model=model_cfg)
     predictor = TwoPassPredictor(STGNIT(model_cfg), config)
     if variant in ("radius", "legacy_radius"):
@@ -141,7 +141,7 @@ def test_trained_checkpoint_equals_the_definition(small_checkpoint) -> None:
 @pytest.mark.parametrize("need_hidden", [True, False])
 def test_fast_gru_equals_the_loop(need_hidden: bool) -> None:
     torch.manual_seed(0)
-    gru = CompensatingGRU(9, 16)
+    gru = GapFillGRU(9, 16)
     gru.BLOCK_ROWS = 7  # several blocks, the last one short
     emb = torch.randn(30, 8, 9)
     observed = (torch.rand(30, 8) > 0.3).float()

@@ -12,7 +12,7 @@ import torch
 from stgnit_ros.config import ModelConfig, ObstacleConfig, OrderingConfig, StgnitConfig
 from stgnit_ros.core.graph import GraphBatch, collate
 from stgnit_ros.core.history import prediction_condition
-from stgnit_ros.core.model import STGNIT, ChannelledSTGCN, CompensationGRU, stgnit_loss
+from stgnit_ros.core.model import STGNIT, ChannelledSTGCN, StateReadoutGRU, neighbours_from_pairs, stgnit_loss
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.ordering import dbscan_order, inverse_permutation
 from stgnit_ros.core.predictor import TwoPassPredictor, prepare_scene, rank_modes, scene_order
@@ -57,7 +57,7 @@ def _set(param: torch.nn.Parameter, value: np.ndarray) -> None:
 @pytest.mark.parametrize("bidirectional", [False, True])
 def test_compensation_gru_equals_hand_computed_equations(bidirectional: bool) -> None:
     """Equations GRU_HDV / FC_HDV: H = GRU(X) over every step, X_c = phi_c(H) at every step (observed ones too)."""
-    comp = CompensationGRU(2, 2, bidirectional=bidirectional)
+    comp = StateReadoutGRU(2, 2, bidirectional=bidirectional)
     gru = comp.gru
     _set(gru.weight_ih_l0, W_IH)
     _set(gru.weight_hh_l0, W_HH)
@@ -140,7 +140,7 @@ def test_channelled_stgcn_messages_equal_hand_computed_and_dense(edge_message: b
     x = torch.as_tensor(X_NODES, dtype=torch.float32)[None, None]  # [B=1, T=1, N=3, C=2]
     pairs = torch.tensor([(0, i, j) for i, j in PAIRS])
     edges = torch.as_tensor(AFC, dtype=torch.float32)[:, None]  # [P, T=1, C]
-    got = gcn.messages(x, edges, pairs)[0, 0].detach().numpy()
+    got = gcn.messages(x, edges, neighbours_from_pairs(pairs, 1, 3))[0, 0].detach().numpy()
     hand = _hand_messages(edge_message)
     np.testing.assert_allclose(got, hand, atol=1e-6)
     np.testing.assert_allclose(_dense_messages(edge_message), hand, atol=1e-12)
@@ -149,7 +149,7 @@ def test_channelled_stgcn_messages_equal_hand_computed_and_dense(edge_message: b
     x2 = torch.cat([torch.zeros_like(x), x])
     pairs2 = pairs[perm].clone()
     pairs2[:, 0] = 1
-    got2 = gcn.messages(x2, edges[perm], pairs2)
+    got2 = gcn.messages(x2, edges[perm], neighbours_from_pairs(pairs2, 2, 3))
     np.testing.assert_allclose(got2[1, 0].detach().numpy(), hand, atol=1e-6)
     assert (got2[0] == 0).all()  # a scene without edges gets no message
 
