@@ -54,8 +54,17 @@ class PredictorCallbacks:
 
     def on_tracks(self, msg: Any, receive_ns: int) -> None:
         """A ``tracks`` MarkerArray arrived at ``receive_ns`` (clock time)."""
+        self.on_track_update(self.track_update(msg, receive_ns), receive_ns)
+
+    def track_update(self, msg: Any, receive_ns: int) -> Any:
+        """The :class:`~stgnit_ros.core.tracks.TrackUpdate` of a ``tracks`` MarkerArray (None if converting failed: counted)."""
         namespaces = self.service.config.track_namespaces
-        self._guard("tracks", receive_ns, lambda: self.service.ingest_tracks(track_update_from_markers(msg, namespaces), receive_ns))
+        return self._guard("tracks", receive_ns, lambda: track_update_from_markers(msg, namespaces))
+
+    def on_track_update(self, update: Any, receive_ns: int) -> None:
+        """Ingest a converted tracker message (any input type) received at ``receive_ns``; None is skipped."""
+        if update is not None:
+            self._guard("tracks", receive_ns, lambda: self.service.ingest_tracks(update, receive_ns))
 
     def prepare_map(self, msg: Any, receive_ns: int) -> Any:
         """The slow half of :meth:`on_map`, safe off the executor thread (it changes no state).

@@ -35,6 +35,7 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -52,11 +53,13 @@ from stgnit_ros.config import STEP_S
 from stgnit_ros.core.service import PredictionService
 from stgnit_ros.ros.callbacks import DIAGNOSTICS_PERIOD_S, NODE_NAME, PredictorCallbacks
 from stgnit_ros.ros.clock_monitor import ClockMonitor, ClockState
-from stgnit_ros.ros.frames import NO_TF2, make_tf2_lookup
+from stgnit_ros.ros.frames import NO_TF2, TF_WAIT_S, PendingInputs, Tf2Lookup, TransformSource, make_tf2_lookup
+from stgnit_ros.ros.inputs import POSES_TOPIC, track_update_from_pose_array
 from stgnit_ros.ros.map_worker import MapWorker
 from stgnit_ros.ros.messages import ns_to_stamp
 from stgnit_ros.ros.parameters import (
     AUTOSTART,
+    BOND_HEARTBEAT_PERIOD,
     changes_of,
     declare_parameters,
     integer_to_float,
@@ -78,10 +81,22 @@ MAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Relia
 OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE)
 
 _LEVELS = {0: "OK", 1: "WARN", 2: "ERROR"}
+#: Steady-time period (s) at which tracks messages held for a late transform are looked at again.
+PENDING_CHECK_S = 0.01
+
+try:  # a ROS install with bond_core has it; the PyPI wheels do not
+    from bondpy.bondpy import Bond
+except ImportError:  # pragma: no cover - depends on the install
+    Bond = None
 
 
 class StartupError(RuntimeError):
-    """The node cannot start (bad parameter, missing model)."""
+    """The node cannot start (kept for callers; a failed autostart configure no longer raises it: the node stays
+    unconfigured and reports why)."""
+
+
+def bond_available() -> bool:
+    return Bond is not None
 
 
 def _level(status: DiagnosticStatus) -> int:
@@ -92,8 +107,16 @@ def _level(status: DiagnosticStatus) -> int:
 class PredictorNode(LifecycleNode):
     """``stgnit_predictor``: tracks and map in, predicted paths and points out (a managed node)."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, transform_source: TransformSource | None = None, **kwargs: Any) -> None:
+        """``transform_source``: where transforms come from instead of tf2 (e.g. a
+        :class:`~stgnit_ros.core.tf_buffer.TfBuffer` with ``tolerance_s=0`` that the caller fills); None = tf2 where
+        ``tf2_ros`` imports. Other keyword arguments go to rclpy's ``Node``."""
         super().__init__(NODE_NAME, **kwargs)
+        self._transform_source = transform_source
+        self._pending = PendingInputs()
+        self._pending_timer = None
+        self.bond = None
+        self.bond_note = ""
         self._lock = threading.RLock()
         self.service: PredictionService | None = None
         self.callbacks: PredictorCallbacks | None = None
@@ -124,12 +147,14 @@ class PredictorNode(LifecycleNode):
         self.diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics, clock=self._steady)
         self._name_timer = self.create_timer(DUPLICATE_CHECK_DELAY_S, self._check_duplicate_name, clock=self._steady)
         self._tf2_warned_at: int | None = None
+        # rclpy answers nothing to a transition that is invalid in the current state (it raises in the service
+        # callback): a lifecycle manager would wait forever. Answer it, with success false.
+        self._service_change_state.callback = self._on_change_state
         if self.get_parameter(AUTOSTART).value:
-            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                reason = self.configure_error or "configure failed"
-                self.destroy_node()
-                raise StartupError(reason)
-            self.trigger_activate()
+            if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+                self.trigger_activate()
+            else:  # stays unconfigured and reports why (/diagnostics ERROR); a manager or `ros2 lifecycle` may retry
+                self.get_logger().error(f"autostart: configure failed, the node stays unconfigured: {self.configure_error}")
 
     # --- lifecycle --------------------------------------------------------------------------------------------------
 
@@ -151,15 +176,18 @@ class PredictorNode(LifecycleNode):
         self.configure_error = None
         with self._lock:
             self.service = service
-            self.callbacks = PredictorCallbacks(service, self.get_name())
+            self.callbacks = PredictorCallbacks(service, self.status_name)
         self.period_ns = config.period_ns
         self.clock_monitor = ClockMonitor(self.period_ns)
         self.paths_pub = self.create_lifecycle_publisher(MarkerArray, "predicted_paths", OUTPUT_QOS)
         self.points_pub = self.create_lifecycle_publisher(PointCloud2, "predicted_points", OUTPUT_QOS)
-        self.frame_lookup = make_tf2_lookup(self)
+        if self._transform_source is not None:
+            self.frame_lookup = Tf2Lookup(self._transform_source)
+        else:
+            self.frame_lookup = make_tf2_lookup(self)
         service.set_frame_lookup(self.frame_lookup)
         if self.frame_lookup is None:
-            self.get_logger().warning(f"{NO_TF2} ('{config.global_frame}')")
+            self.get_logger().warning(f"{NO_TF2} (global_frame '{config.global_frame}')")
         self.map_worker = MapWorker(self._convert_map, self._install_map, self._map_superseded)
         steps = self.period_ns / (STEP_S * 1e9)
         if abs(steps - round(steps)) > 1e-6:
@@ -180,17 +208,83 @@ class PredictorNode(LifecycleNode):
             self.get_logger().warning(f"{rclpy.get_rmw_implementation_identifier()} does not report lost messages: "
                                       "tracks lost before the callback are not counted")
         self._last_tracks_seq = None
-        self._inputs = [tracks, self.create_subscription(OccupancyGrid, "map", self._on_map, MAP_QOS)]
+        self._inputs = [tracks, self.create_subscription(OccupancyGrid, "map", self._on_map, MAP_QOS),
+                        self.create_subscription(PoseArray, POSES_TOPIC, self._on_poses, TRACKS_QOS)]
         self.timer = self.create_timer(self.period_ns * 1e-9, self._on_tick)
+        self._pending_timer = self.create_timer(PENDING_CHECK_S, self._release_pending, clock=self._steady)
+        self._pending_timer.cancel()  # runs only while tracks wait for a transform
         self._tick_origin_ns = None
-        self.get_logger().info(f"active: subscribed to '{self.resolve_topic_name('tracks')}' and "
-                               f"'{self.resolve_topic_name('map')}', predicting every {self.period_ns / 1e9:.3f} s")
+        self._create_bond()
+        self.get_logger().info(f"active: subscribed to '{self.resolve_topic_name('tracks')}', "
+                               f"'{self.resolve_topic_name(POSES_TOPIC)}' and '{self.resolve_topic_name('map')}', "
+                               f"predicting every {self.period_ns / 1e9:.3f} s")
         return super().on_activate(state)
 
+    def _create_bond(self) -> None:
+        """Nav2's bond with the lifecycle manager (topic ``bond``, id = node name), as nav2_util forms it at activate."""
+        period = float(self.get_parameter(BOND_HEARTBEAT_PERIOD).value)
+        if period <= 0.0 or self.bond is not None:
+            self.bond_note = "off (bond_heartbeat_period 0)" if period <= 0.0 else self.bond_note
+            return
+        if not bond_available():
+            self.bond_note = ("not formed: bondpy is not importable (install ros-jazzy-bondpy); a Nav2 lifecycle manager "
+                              "managing this node needs bond_timeout: 0.0")
+            self.get_logger().warning(f"bond {self.bond_note}")
+            return
+        self.bond = Bond("bond", self.get_name(), self)
+        self.bond.heartbeat_period = period
+        self.bond.heartbeat_timeout = 4.0
+        self.bond.start()
+        self.bond_note = f"started (heartbeat every {period:g} s)"
+
+    def _destroy_bond(self) -> None:
+        if self.bond is not None:
+            self.bond.shutdown()
+            self.bond = None
+            self.bond_note = "broken (not active)"
+
+    def _on_change_state(self, request: Any, response: Any) -> Any:
+        """``~/change_state``: rclpy's handler, but an invalid transition gets ``success: false`` instead of no answer."""
+        transition = request.transition
+        valid = {t[0]: t[1] for t in self._state_machine.available_transitions}
+        tid = transition.id
+        if transition.label:
+            tid = next((i for i, label in valid.items() if label == transition.label), None)
+        if tid not in valid:
+            self.get_logger().warning(
+                f"transition {transition.label or transition.id} refused: not valid in state '{self.lifecycle_state}' "
+                f"(valid: {', '.join(sorted(valid.values())) or 'none'})"
+                + ("; this node starts itself (autostart true): a lifecycle manager that manages it needs autostart "
+                   "false" if self.get_parameter(AUTOSTART).value and tid == 1 else ""))
+            response.success = False
+            return response
+        try:
+            response.success = self.trigger_transition(tid) == TransitionCallbackReturn.SUCCESS
+        except Exception as exc:  # noqa: BLE001 - answer the manager whatever rclpy raised
+            self.get_logger().error(f"transition {tid} failed: {exc!r}")
+            response.success = False
+        return response
+
+    def trigger_transition(self, transition_id: int) -> TransitionCallbackReturn:
+        """Run the transition ``transition_id`` (a ``lifecycle_msgs/Transition`` id) as the change_state service does."""
+        triggers = {1: self.trigger_configure, 2: self.trigger_cleanup, 3: self.trigger_activate,
+                    4: self.trigger_deactivate, 5: self.trigger_shutdown, 6: self.trigger_shutdown, 7: self.trigger_shutdown}
+        return triggers[transition_id]()
+
+    @property
+    def status_name(self) -> str:
+        """The node's name in ``/diagnostics``: with its namespace (``robot1/stgnit_predictor``), so robots differ."""
+        return self.get_fully_qualified_name().lstrip("/")
+
     def _stop_activity(self) -> None:
+        self._destroy_bond()
         if self.timer is not None:
             self.destroy_timer(self.timer)
             self.timer = None
+        if self._pending_timer is not None:
+            self.destroy_timer(self._pending_timer)
+            self._pending_timer = None
+        self._ingest_held(self._pending.drain())
         for sub in self._inputs:
             self.destroy_subscription(sub)
         self._inputs = []
@@ -284,7 +378,56 @@ class PredictorNode(LifecycleNode):
                 return
             now = self._now_ns()
             self._count_sequence_gap(info, now)
-            self.callbacks.on_tracks(msg, now)
+            self._ingest(self.callbacks.track_update(msg, now), now)
+
+    def _on_poses(self, msg: PoseArray) -> None:
+        """``tracks_poses``: a PoseArray tracker (pose index = track id, ``ros/inputs.py``)."""
+        with self._lock:
+            if self.callbacks is None:
+                return
+            now = self._now_ns()
+            try:
+                update = track_update_from_pose_array(msg)
+            except Exception as exc:  # noqa: BLE001 - bad input never stops the node
+                self.service.reject("internal_error", 1, f"tracks_poses: {exc!r}", now)
+                return
+            self._ingest(update, now)
+
+    # --- transforms that arrive after the detections ------------------------------------------------------------------
+
+    def _ingest(self, update: Any, receive_ns: int) -> None:
+        """Ingest a tracker message now, or hold it (at most ``TF_WAIT_S``, in order) while a transform at one of its
+        stamps has not arrived yet; never blocks the executor."""
+        if update is None:
+            return
+        self._pending.push((update, receive_ns), self._steady.now().nanoseconds)
+        self._release_pending()
+
+    def _late_transform(self, item: tuple[Any, int]) -> bool:
+        update, _ = item
+        lookup, callbacks = self.frame_lookup, self.callbacks
+        if lookup is None or callbacks is None or not update.keys:
+            return False
+        target = callbacks.service.config.global_frame
+        pairs = {(frame, int(stamp)) for frame, stamp in zip(update.frame_ids, update.stamps_ns) if frame != target}
+        return any(lookup.late(target, frame, stamp) for frame, stamp in pairs)
+
+    def _release_pending(self) -> None:
+        with self._lock:
+            self._ingest_held(self._pending.release(self._steady.now().nanoseconds, self._late_transform))
+            timer = self._pending_timer
+            if timer is not None:
+                if len(self._pending) and timer.is_canceled():
+                    timer.reset()
+                elif not len(self._pending) and not timer.is_canceled():
+                    timer.cancel()
+
+    def _ingest_held(self, items: list[tuple[Any, int]]) -> None:
+        callbacks = self.callbacks
+        if callbacks is None:
+            return
+        for update, receive_ns in items:
+            callbacks.on_track_update(update, receive_ns)
 
     def _count_sequence_gap(self, info: Any, now_ns: int) -> None:
         """Messages missing between two of one publisher's sequence numbers were lost before the callback."""
@@ -400,7 +543,7 @@ class PredictorNode(LifecycleNode):
                 msg = self.callbacks.on_diagnostics(now)
                 status = msg.status[0]
             else:
-                status = DiagnosticStatus(name=f"{self.get_name()}: prediction", hardware_id=self.get_name(),
+                status = DiagnosticStatus(name=f"{self.status_name}: prediction", hardware_id=self.status_name,
                                           level=DiagnosticStatus.OK, message=f"{state}: not predicting")
                 msg = DiagnosticArray(header=Header(stamp=ns_to_stamp(now)), status=[status])
         problems: list[tuple[int, str]] = []
@@ -414,8 +557,18 @@ class PredictorNode(LifecycleNode):
             problems.append((1, f"unknown parameters ignored: {', '.join(self.unknown_parameters)}"))
         if state == "inactive":
             problems.append((0, "inactive (lifecycle): not predicting"))
+        if self.frame_lookup is None and state in ("inactive", "active"):
+            problems.append((1, NO_TF2))
+        source = "tf2" if self._transform_source is None else type(self._transform_source).__name__
         extra = {"lifecycle state": state, "clock": f"{_LEVELS[clock.level]}: {clock.text}",
-                 "frames": "tf2" if self.frame_lookup is not None else NO_TF2}
+                 "frames": source if self.frame_lookup is not None else NO_TF2}
+        if self.frame_lookup is not None:
+            misses = ", ".join(f"{k} {v}" for k, v in sorted(self.frame_lookup.misses.items())) or "none"
+            extra["transforms"] = (f"at each detection's stamp, no extrapolation; held for a late transform (at most "
+                                   f"{TF_WAIT_S * 1e3:.0f} ms): {self._pending.waited} arrived in time, "
+                                   f"{self._pending.expired} did not; misses: {misses}")
+        if self.bond_note:
+            extra["bond"] = self.bond_note
         if self.map_worker is not None:
             extra["map conversion"] = "idle" if self.map_worker.idle() else "in progress (worker thread)"
         if self.message_lost_supported is not None:

@@ -23,6 +23,11 @@ from stgnit_ros.core.service import ServiceConfig
 
 #: ``autostart``: configure and activate at start (alone with ``ros2 run``); false = wait for a lifecycle manager.
 AUTOSTART = "autostart"
+#: ``bond_heartbeat_period`` (Nav2's name and default, s): with bondpy importable, a bond with the lifecycle manager
+#: is formed at activate (as ``nav2_util::LifecycleNode`` does); 0 = no bond.
+BOND_HEARTBEAT_PERIOD = "bond_heartbeat_period"
+#: The node's own parameters beside the :class:`ServiceConfig` fields.
+NODE_OWN = frozenset({AUTOSTART, BOND_HEARTBEAT_PERIOD})
 #: Parameters rclpy declares itself, and override prefixes it handles (QoS overrides).
 _ROS_OWN = frozenset({"use_sim_time", "start_type_description_service"})
 _ROS_OWN_PREFIXES = ("qos_overrides.",)
@@ -59,7 +64,7 @@ def as_declared_type(param: Parameter, default: Any) -> Parameter:
 
 
 def declare_parameters(node: Node) -> dict[str, str]:
-    """Declare ``autostart`` and one parameter per :class:`ServiceConfig` field on ``node``.
+    """Declare ``autostart``, ``bond_heartbeat_period`` and one parameter per :class:`ServiceConfig` field on ``node``.
 
     Returns ``{name: reason}`` of overrides that could not be used (wrong type,
     out of range): those parameters keep their default and configuring fails
@@ -72,6 +77,15 @@ def declare_parameters(node: Node) -> dict[str, str]:
     node.declare_parameter(AUTOSTART, True, ParameterDescriptor(
         name=AUTOSTART, read_only=True,
         description="configure and activate at start (true: runs alone with ros2 run); false: wait for a lifecycle manager"))
+    bond = as_declared_type(overrides.get(BOND_HEARTBEAT_PERIOD, Parameter(BOND_HEARTBEAT_PERIOD, value=0.1)), 0.1)
+    if bond.type_ != Parameter.Type.DOUBLE or not 0.0 <= bond.value <= 10.0:
+        problems[BOND_HEARTBEAT_PERIOD] = f"{BOND_HEARTBEAT_PERIOD} = {bond.value!r}: expected seconds in [0, 10]"
+        bond = Parameter(BOND_HEARTBEAT_PERIOD, value=0.1)
+    node.declare_parameter(BOND_HEARTBEAT_PERIOD, bond.value, ParameterDescriptor(
+        name=BOND_HEARTBEAT_PERIOD, read_only=True,
+        floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0, step=0.0)],
+        description="s between bond heartbeats to the Nav2 lifecycle manager (formed at activate where bondpy is "
+                    "importable); 0 = no bond (then set the manager's bond_timeout to 0.0)"), ignore_override=True)
     for f in fields(ServiceConfig):
         default = defaults[f.name]
         desc = descriptor(f.name, f.metadata["description"], default, f.metadata.get("range"), f.name not in tunable)
@@ -103,7 +117,7 @@ def read_config(node: Node, changes: dict[str, Any] | None = None) -> ServiceCon
 def unknown_overrides(node: Node) -> list[str]:
     """Override names (params file, ``-p``) the node does not know, each with a close match if there is one."""
     overrides = getattr(node, "_parameter_overrides", {})
-    known = set(service_fields()) | {AUTOSTART} | _ROS_OWN | set(node._parameters)  # noqa: SLF001 - every declared name
+    known = set(service_fields()) | NODE_OWN | _ROS_OWN | set(node._parameters)  # noqa: SLF001 - every declared name
     out = []
     for name in sorted(overrides):
         if name in known or name.startswith(_ROS_OWN_PREFIXES):

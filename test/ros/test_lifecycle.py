@@ -11,7 +11,7 @@ from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.parameter import Parameter
 
-from stgnit_ros.ros.node import PredictorNode, StartupError
+from stgnit_ros.ros.node import PredictorNode
 from test.ros.test_node import Harness, model_override, spin_until, tracker
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
@@ -126,7 +126,12 @@ def test_shutdown_from_active_frees_everything(small_checkpoint: Path) -> None:
         harness.close()
 
 
-def test_autostart_failure_is_a_startup_error(tmp_path: Path) -> None:
-    with pytest.raises(StartupError, match="does not exist"):
-        PredictorNode(parameter_overrides=[Parameter("model_path", value=str(tmp_path / "missing.pt"))])
+def test_autostart_failure_leaves_the_node_unconfigured(tmp_path: Path) -> None:
+    """A failed autostart configure does not end the node: it stays unconfigured with the reason (reported in
+    /diagnostics, test/ros/test_bringup.py). Catches a constructor that raises or destroys the node."""
+    node = PredictorNode(parameter_overrides=[Parameter("model_path", value=str(tmp_path / "missing.pt"))])
+    try:
+        assert node.lifecycle_state == "unconfigured" and "does not exist" in node.configure_error
+    finally:
+        node.destroy_node()
 

@@ -30,7 +30,7 @@ from stgnit_ros.ros.messages import (
     stamp_to_ns,
     track_markers_message,
 )
-from stgnit_ros.ros.node import MAP_QOS, PredictorNode, StartupError
+from stgnit_ros.ros.node import MAP_QOS, PredictorNode
 from stgnit_ros.ros.parameters import runtime_tunable
 
 REPO = Path(__file__).resolve().parents[2]
@@ -150,10 +150,14 @@ def test_params_file_is_loaded(small_checkpoint: Path, tmp_path: Path) -> None:
 
 
 def test_startup_errors_are_clear(small_checkpoint: Path, tmp_path: Path) -> None:
-    with pytest.raises(StartupError, match="does not exist"):
-        PredictorNode(parameter_overrides=[Parameter("model_path", value=str(tmp_path / "missing.pt"))])
-    with pytest.raises(StartupError, match="rate_hz"):
-        PredictorNode(parameter_overrides=model_override(small_checkpoint, rate_hz=50.0))
+    """A failed autostart configure leaves the node unconfigured with the reason (it does not exit)."""
+    for overrides, reason in (([Parameter("model_path", value=str(tmp_path / "missing.pt"))], "does not exist"),
+                              (model_override(small_checkpoint, rate_hz=50.0), "rate_hz")):
+        node = PredictorNode(parameter_overrides=overrides)
+        try:
+            assert node.lifecycle_state == "unconfigured" and reason in node.configure_error
+        finally:
+            node.destroy_node()
 
 
 def test_tracks_in_paths_and_points_out(small_checkpoint: Path) -> None:
