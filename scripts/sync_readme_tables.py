@@ -133,10 +133,17 @@ def block_accuracy_ratios(repo: Path) -> list[str]:
         f"ground truth {100 * io['ground_truth'][c]:.2f} %)"
         for c in CONDITIONS
     )
+    sc = load_json(repo, "docs/results/scenarios.json")["shares"]
+    walls = ", ".join(
+        f"{name} {100 * sc[name]['stgnit']:.1f} % (network alone {100 * sc[name]['stgnit_learned']:.1f} %, "
+        f"CVM {100 * sc[name]['cvm']:.1f} %)" for name in ("wall", "column")
+    )
     return [
         f"- Five-scene mean against the baselines (`{ETH_UCY}`): " + "; ".join(parts) + ".",
         f"- First path ADE_1 against CVM per scene in `p`: {per_scene}.",
         f"- Predicted points (all modes) inside occupied cells on hotel, the scene with the most map: {shares}.",
+        f"- Walkers heading straight at a wall or a column (`stgnit-scenarios`, `docs/results/scenarios.json`), "
+        f"share of predicted points at or beyond the wall / inside the column: {walls}.",
     ]
 
 
