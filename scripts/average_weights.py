@@ -2,8 +2,8 @@
 
 Usage: .venv/bin/python scripts/average_weights.py OUT.pt IN.pt [IN.pt ...]
 
-Meant for runs warm-started from the same weights (e.g. rounds 4, 5 and 6 of a scene, all from
-its round-3 weights: ``docs/results/diag/README.md`` "Round 6 candidate"), which stay close enough
+Meant for runs warm-started from the same weights (e.g. three recipes trained from one scene's
+checkpoint: ``docs/results/diag/README.md``, "The average of ..."), which stay close enough
 in weight space for their mean to be a model of its own. Floating-point tensors are averaged (in
 float64, stored in their own dtype); other tensors are taken from the first checkpoint, as are its
 ``config`` and ``meta``; ``meta["averaged"]`` lists the inputs. The inputs must have the same model

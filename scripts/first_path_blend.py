@@ -9,8 +9,8 @@ as ``stgnit-eval`` runs them): the ADE_1 / FDE_1 (m, scored pedestrians) of
 (alpha 1 = the published first path, 0 = constant velocity, > 1 = the network's correction
 amplified). Then the five-scene ADE_1 / CV (plain mean of the scenes, as ``stgnit-eval``)
 with one alpha for every scene and with each scene's alpha chosen on the other four scenes
-(nested, so no scene's alpha sees its own errors). Figures in docs/results/diag/README.md
-("Round 9").
+(nested, so no scene's alpha sees its own errors). Measured with the shipped weights:
+docs/results/diag/README.md, "The first path blended with constant velocity".
 """
 
 from __future__ import annotations

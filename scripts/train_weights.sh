@@ -5,12 +5,12 @@
 #   all                the default model: every ETH/UCY recording
 #   sim                the simulated scenes only
 # Every ETH/UCY job also trains on the simulated training scenes (walls, columns, doorways,
-# kiosks in the way: obstacle nodes to learn from); DATASET=eth_ucy leaves them out (round 2
-# of the shipped weights: INIT=1 DATASET=eth_ucy, README "Training").
+# kiosks in the way: obstacle nodes to learn from); DATASET=eth_ucy leaves them out (as one
+# warm-started run of the shipped weights did: INIT=1 DATASET=eth_ucy, CHANGELOG.md).
 # VARIANT: wo_code (no observation state anywhere), wo_clu (nodes in shuffled order).
 # MINUTES: the job's wall-clock budget (the learning rate's cosine decay spans it); default 30.
 # Or @<N>e (e.g. hotel@9e): N epochs, the cosine decay spanning them, however long they take
-# (round 5: the same epochs as round 4 on a machine of another speed).
+# (to repeat an earlier run's epochs on a machine of another speed).
 # Each job writes runs/<name>/ and copies best.pt and log.jsonl to stgnit_ros/weights/ (WEIGHTS_OUT)
 # and last.pt to checkpoints/ (CKPT_OUT).
 # Two lanes in parallel (one torch thread each) use both cores of a 2-core machine; or one
@@ -21,7 +21,7 @@
 # INIT=1 warm-starts each job from the shipped stgnit_ros/weights/<name>.pt (weights only: a
 # fresh optimiser, schedule, budget and best-so-far; stgnit-train --init), e.g. to fine-tune
 # the shipped models on another data mix; MINUTES is then the job's new minutes.
-# INIT_FROM=DIR warm-starts from DIR/<name>.pt instead (e.g. an earlier round's weights:
+# INIT_FROM=DIR warm-starts from DIR/<name>.pt instead (e.g. earlier shipped weights:
 # git show <commit>:stgnit_ros/weights/<name>.pt > DIR/<name>.pt).
 # SETS="section.key=value ..." adds --set overrides to every job (e.g. train.augment_gap_prob=0.1).
 set -euo pipefail
