@@ -22,13 +22,16 @@ are observed now but one of them not before, else 0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
 from stgnit_ros.core.history import last_observed, zero_filled_velocities
 from stgnit_ros.core.motion import fit_motion, headings
+
+if TYPE_CHECKING:  # torch is imported where tensors are made (collate), not by the runtime path
+    import torch
 
 
 class ObservationCodes:
@@ -207,7 +210,8 @@ MOTION_FIELDS = ("fit_position", "fit_velocity", "fit_turn", "fit_lag", "heading
 
 @dataclass
 class GraphBatch:
-    """Scenes padded to a common node count (torch).
+    """Scenes padded to a common node count: torch tensors (:func:`collate`), or numpy arrays
+    (:func:`collate_arrays`, the runtime path, which imports no torch).
 
     Attributes:
         features: ``[B, T, N, 4]``; codes: ``[B, T, N, 4]``.
@@ -238,9 +242,60 @@ class GraphBatch:
     def to(self, device: torch.device | str) -> GraphBatch:
         return GraphBatch(**{k: (None if v is None else v.to(device)) for k, v in self.__dict__.items()})
 
+    def inputs(self) -> dict[str, Any]:
+        """The network's inputs among the fields (every field but the training targets, None left out), by name:
+        the one list the predictor, its backends and the ONNX export take the batch's inputs from."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in TARGET_FIELDS and getattr(self, f.name) is not None}
+
+
+#: Fields of :class:`GraphBatch` that are training targets, not network inputs.
+TARGET_FIELDS = ("future", "future_mask")
+#: Fields of :class:`GraphBatch` shaped ``[B, T, N, ...]`` (node axis 2); every other input field is ``[B, N, ...]``.
+TIME_FIELDS = ("features", "codes")
+
+
+def node_axis(name: str) -> int:
+    """The node axis of :class:`GraphBatch` field ``name``."""
+    return 2 if name in TIME_FIELDS or name == "future" else 1
+
+
+def batch_from_inputs(inputs: dict[str, Any]) -> GraphBatch:
+    """A :class:`GraphBatch` of the named input arrays (:meth:`GraphBatch.inputs`), targets None."""
+    return GraphBatch(**inputs)
+
+
+def permute_nodes(batch: GraphBatch, perm: np.ndarray) -> GraphBatch:
+    """Numpy ``batch`` with the nodes of scene ``b`` reordered: new node k = old ``perm[b, k]`` (``perm [B, N]``)."""
+    out = {}
+    for name, value in batch.inputs().items():
+        ax = node_axis(name)
+        idx = perm.reshape(perm.shape[:1] + (1,) * (ax - 1) + perm.shape[1:] + (1,) * (value.ndim - ax - 1))
+        out[name] = np.take_along_axis(value, idx, axis=ax)
+    return batch_from_inputs(out)
+
+
+def node_rows(batch: GraphBatch, scene: np.ndarray, node: np.ndarray) -> GraphBatch:
+    """Numpy ``batch``'s nodes ``(scene[r], node[r])`` as a batch of ``R`` one-node scenes (``[R, T, 1, ...]``,
+    ``[R, 1, ...]``): what the per-node encoder needs for just those nodes."""
+    out = {}
+    for name, value in batch.inputs().items():
+        if node_axis(name) == 2:
+            out[name] = value[scene, :, node][:, :, None]
+        else:
+            out[name] = value[scene, node][:, None]
+    return batch_from_inputs(out)
+
 
 def collate(scenes: list[SceneGraph]) -> GraphBatch:
-    """Pad scenes to the largest node count and stack them into a :class:`GraphBatch`."""
+    """Pad scenes to the largest node count and stack them into a :class:`GraphBatch` of torch tensors."""
+    import torch
+
+    arrays = collate_arrays(scenes)
+    return GraphBatch(**{k: None if v is None else torch.from_numpy(v) for k, v in arrays.__dict__.items()})
+
+
+def collate_arrays(scenes: list[SceneGraph]) -> GraphBatch:
+    """:func:`collate` with numpy arrays (no torch)."""
     b = len(scenes)
     t_len = scenes[0].features.shape[0]
     n_max = max(s.num_nodes for s in scenes)
@@ -275,14 +330,14 @@ def collate(scenes: list[SceneGraph]) -> GraphBatch:
             fut[i, :, :n] = np.nan_to_num(s.future)
             fut_mask[i, :n] = complete & s.predict
     return GraphBatch(
-        features=torch.from_numpy(feats),
-        codes=torch.from_numpy(codes),
-        node_mask=torch.from_numpy(node_mask),
-        is_obstacle=torch.from_numpy(is_obst),
-        predict=torch.from_numpy(predict),
-        last_position=torch.from_numpy(last),
-        last_velocity=torch.from_numpy(last_vel),
-        future=torch.from_numpy(fut) if has_future else None,
-        future_mask=torch.from_numpy(fut_mask) if has_future else None,
-        **{k: torch.from_numpy(v) for k, v in motion.items()},
+        features=feats,
+        codes=codes,
+        node_mask=node_mask,
+        is_obstacle=is_obst,
+        predict=predict,
+        last_position=last,
+        last_velocity=last_vel,
+        future=fut if has_future else None,
+        future_mask=fut_mask if has_future else None,
+        **motion,
     )

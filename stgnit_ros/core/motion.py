@@ -21,9 +21,12 @@ the same extrapolation in torch for the network's anchors).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+
+if TYPE_CHECKING:  # the torch functions below import it when called: the runtime path imports no torch
+    import torch
 
 #: Largest fitted turn rate (radians per 0.4 s step, about 50 deg/s).
 MAX_TURN = 0.35
@@ -150,6 +153,8 @@ def fan_paths_torch(
     ``position, velocity [R, 2]``, ``angles [K]`` (radians), ``turn, lag [R]`` (None: no turn)
     -> ``[R, T_pred, K, 2]`` positions.
     """
+    import torch
+
     steps = torch.arange(1, t_pred + 1, dtype=position.dtype, device=position.device)  # [T]
     phi = angles[None, None, :].expand(position.shape[0], t_pred, -1)  # [R, T, K]
     if turn is not None:
@@ -162,12 +167,16 @@ def fan_paths_torch(
 
 def into_frame(v: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
     """Vectors ``v [..., 2]`` in the frame whose x axis is the unit ``heading [..., 2]`` (broadcasts)."""
+    import torch
+
     c, s = heading[..., 0], heading[..., 1]
     return torch.stack([c * v[..., 0] + s * v[..., 1], c * v[..., 1] - s * v[..., 0]], dim=-1)
 
 
 def out_of_frame(v: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
     """Inverse of :func:`into_frame`: vectors given in the heading's frame, back in the outer frame."""
+    import torch
+
     c, s = heading[..., 0], heading[..., 1]
     return torch.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], dim=-1)
 
@@ -178,6 +187,8 @@ def agent_node_features(
     """Node features ``[B, T, N, 4]`` (scene frame) -> each node's own frame: position relative to
     ``origin [B, N, 2]`` and velocity, both turned into ``heading [B, N, 2]``'s frame and divided by
     ``scale``. Unobserved steps (``observed [B, T, N]`` false) are plain zero pads in that frame."""
+    import torch
+
     h = heading[:, None]
     pos = into_frame(features[..., :2] - origin[:, None], h) * observed[..., None].to(features.dtype)
     vel = into_frame(features[..., 2:4], h)

@@ -23,14 +23,15 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-import torch
 
 from stgnit_ros.config import OrderingConfig, StgnitConfig
-from stgnit_ros.core.graph import MOTION_FIELDS, GraphBatch, SceneGraph, build_scene, collate, permute_scene
+from stgnit_ros.core.graph import GraphBatch, SceneGraph, build_scene, collate_arrays, node_rows, permute_nodes, permute_scene
 from stgnit_ros.core.history import last_observed, prediction_condition
-from stgnit_ros.core.model import STGNIT, connected_pairs, neighbours_from_pairs
+from stgnit_ros.core.inference import Network, TorchNetwork, load_network
+from stgnit_ros.core.neighbours import connected_pairs, neighbour_slots
 from stgnit_ros.core.obstacles import ObstacleNodes
 from stgnit_ros.core.ordering import dbscan_order
 from stgnit_ros.core.stopping import stop_at_obstacles
@@ -79,39 +80,23 @@ def shuffled_order(points: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Encodings:
-    """What the encoders computed for a batch of scenes (input node order), reusable by pass 2.
+    """What the encoders computed for a batch of scenes (input node order), reusable by pass 2 (numpy).
 
     Attributes:
         nodes: ``[B, T, N, C]`` compensated node embeddings; hidden: ``[B, N, H]`` last ``GRU_vf`` states.
         pairs: ``[P, 3]`` (b, i, j) of the edges; edges: ``[P, T, C]`` their compensated embeddings.
     """
 
-    nodes: torch.Tensor
-    hidden: torch.Tensor
-    pairs: torch.Tensor
-    edges: torch.Tensor
+    nodes: np.ndarray
+    hidden: np.ndarray
+    pairs: np.ndarray
+    edges: np.ndarray
 
 
-def _gather_nodes(t: torch.Tensor, perm: torch.Tensor, node_dim: int) -> torch.Tensor:
-    """Reorder the node axis ``node_dim`` of ``t [B, ..., N, ...]`` per scene: new node k of scene b = old ``perm[b, k]``."""
-    shape = [perm.shape[0]] + [1] * (t.dim() - 1)
-    shape[node_dim] = perm.shape[1]
-    idx = perm.reshape(shape).expand(*[s if d != node_dim else perm.shape[1] for d, s in enumerate(t.shape)])
-    return torch.gather(t, node_dim, idx)
-
-
-def permute_batch(batch: GraphBatch, perm: torch.Tensor) -> GraphBatch:
-    """``batch`` with the nodes of scene ``b`` reordered: new node k = old ``perm[b, k]`` (``perm [B, N]``)."""
-    return GraphBatch(
-        features=_gather_nodes(batch.features, perm, 2),
-        codes=_gather_nodes(batch.codes, perm, 2),
-        node_mask=_gather_nodes(batch.node_mask, perm, 1),
-        is_obstacle=_gather_nodes(batch.is_obstacle, perm, 1),
-        predict=_gather_nodes(batch.predict, perm, 1),
-        last_position=_gather_nodes(batch.last_position, perm, 1),
-        last_velocity=_gather_nodes(batch.last_velocity, perm, 1),
-        **{k: None if getattr(batch, k) is None else _gather_nodes(getattr(batch, k), perm, 1) for k in MOTION_FIELDS},
-    )
+def softmax(logits: np.ndarray, axis: int) -> np.ndarray:
+    """Softmax of ``logits`` along ``axis`` (in their dtype)."""
+    z = np.exp(logits - logits.max(axis=axis, keepdims=True))
+    return z / z.sum(axis=axis, keepdims=True)
 
 
 def rank_modes(paths: np.ndarray, probabilities: np.ndarray, lead: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -126,8 +111,10 @@ def rank_modes(paths: np.ndarray, probabilities: np.ndarray, lead: int | None = 
     return np.take_along_axis(paths, order[:, None, :, None], axis=0), np.take_along_axis(probabilities, order, axis=0)
 
 
-def save_checkpoint(path: Path | str, model: STGNIT, config: StgnitConfig, meta: dict | None = None) -> None:
-    """Write a checkpoint that :meth:`TwoPassPredictor.load` reads."""
+def save_checkpoint(path: Path | str, model: Any, config: StgnitConfig, meta: dict | None = None) -> None:
+    """Write a checkpoint (``model``: an ``STGNIT``) that :meth:`TwoPassPredictor.load` reads."""
+    import torch
+
     torch.save({"config": config.to_dict(), "state_dict": model.state_dict(), "meta": meta or {}}, Path(path))
 
 
@@ -180,22 +167,42 @@ class TwoPassPredictor:
     ``config.model``'s ``edge_radius``, ``obstacle_edge_radius`` and
     ``edge_radius_min_pedestrians`` are the edge limits used (the service may
     override the checkpoint's values there; the network's own config is untouched).
+
+    Everything but the network's three stages runs in numpy; the stages run on a
+    :class:`core.inference.Network` (torch or ONNX Runtime, ``backend``).
     """
 
-    def __init__(self, model: STGNIT, config: StgnitConfig, device: str = "cpu") -> None:
-        self.model = model.to(device).eval()
+    def __init__(self, network: Network | Any, config: StgnitConfig, device: str = "cpu") -> None:
+        """``network``: a :class:`core.inference.Network`, or an ``STGNIT`` module (run by torch on ``device``)."""
+        self.network = TorchNetwork(network, device) if hasattr(network, "encode_batch_edges") else network
         self.config = config
-        self.device = torch.device(device)
+        self.device = device
         self.timings: dict[str, float] = {}
 
     @classmethod
-    def load(cls, path: Path | str, device: str = "cpu") -> TwoPassPredictor:
-        """Load a checkpoint written by ``stgnit-train`` (``{"config", "state_dict"}``)."""
-        ckpt = torch.load(Path(path), map_location=device, weights_only=False)
-        config = StgnitConfig.from_dict(ckpt["config"], checkpoint=True)
-        model = STGNIT(config.model)
-        model.load_state_dict(ckpt["state_dict"])
-        return cls(model, config, device)
+    def load(cls, path: Path | str, device: str = "cpu", backend: str = "torch", threads: int | None = None) -> TwoPassPredictor:
+        """Load a checkpoint written by ``stgnit-train`` (``{"config", "state_dict"}``), run by ``backend``
+        (``torch``: the checkpoint itself; ``onnxruntime``: its exported files beside it, no torch).
+        ``threads``: the backend's CPU threads (None: torch's current setting; 1 for ONNX Runtime)."""
+        if threads is None and backend == "torch":
+            import torch
+
+            threads = torch.get_num_threads()
+        network, config = load_network(path, backend, device, threads or 1)
+        return cls(network, config, device)
+
+    @property
+    def backend(self) -> str:
+        """The backend that runs the network (``torch`` or ``onnxruntime``)."""
+        return self.network.name
+
+    @property
+    def model(self) -> Any:
+        """The ``STGNIT`` module (torch backend only)."""
+        model = getattr(self.network, "model", None)
+        if model is None:
+            raise AttributeError(f"the {self.backend} backend has no torch module")
+        return model
 
     @property
     def num_modes(self) -> int:
@@ -218,42 +225,51 @@ class TwoPassPredictor:
 
     def without_stop_layer(self) -> TwoPassPredictor:
         """The same network and settings without the stop layer: its paths are the network's own second pass."""
-        return TwoPassPredictor(self.model, replace(self.config, obstacles=replace(self.config.obstacles, stop_at_obstacles=False)),
-                                str(self.device))
+        return TwoPassPredictor(self.network, replace(self.config, obstacles=replace(self.config.obstacles, stop_at_obstacles=False)),
+                                self.device)
 
     def _encode(self, batch: GraphBatch, reuse: tuple[Encodings, np.ndarray] | None) -> Encodings:
         """Encoders of one pass (input order). ``reuse = (pass-1 encodings, [B] pass-1 scene of each scene)``:
-        the pedestrian nodes and pedestrian-pedestrian edges are taken from there, only the rest is computed."""
-        model = self.model
-        feats, codes = batch.features, batch.codes
-        inputs = model.node_inputs(batch)  # the encoders' node features (the agent frame's with agent_frame)
-        b, t_len, n, _ = feats.shape
+        the pedestrian nodes and pedestrian-pedestrian edges are taken from there, only the rest is computed.
+        Only real nodes are encoded (padding stays 0)."""
+        net = self.network
+        b, t_len, n, _ = batch.features.shape
         cfg = self.config.model
-        pairs = connected_pairs(batch, cfg.edge_radius, cfg.obstacle_edge_radius, cfg.edge_radius_min_pedestrians, cfg.use_codes)
+        pairs = connected_pairs(batch.features, batch.codes, batch.node_mask, batch.is_obstacle, cfg.edge_radius,
+                                cfg.obstacle_edge_radius, cfg.edge_radius_min_pedestrians, cfg.use_codes)
         if reuse is None:
-            nodes, hidden = model.encode_all_nodes(inputs, codes)
-            return Encodings(nodes, hidden, pairs, model.encode_edges(feats, codes, pairs, batch.heading))
-        old, source = reuse
-        src = torch.as_tensor(source, dtype=torch.long, device=feats.device)
-        nodes = feats.new_zeros(b, t_len, n, old.nodes.shape[-1])
-        hidden = feats.new_zeros(b, n, old.hidden.shape[-1])
-        ped_b, ped_i = torch.nonzero(batch.node_mask & ~batch.is_obstacle, as_tuple=True)
-        nodes[ped_b, :, ped_i] = old.nodes[src[ped_b], :, ped_i]
-        hidden[ped_b, ped_i] = old.hidden[src[ped_b], ped_i]
-        ob_b, ob_i = torch.nonzero(batch.node_mask & batch.is_obstacle, as_tuple=True)
-        if len(ob_b):
-            x, h = model.encode_nodes(inputs[ob_b, :, ob_i], codes[ob_b, :, ob_i])
-            nodes[ob_b, :, ob_i] = x
-            hidden[ob_b, ob_i] = h
-        obst = batch.is_obstacle
-        new_pairs = pairs[obst[pairs[:, 0], pairs[:, 1]] | obst[pairs[:, 0], pairs[:, 2]]]
-        lookup = torch.full((len(old.nodes),), -1, dtype=torch.long, device=feats.device)
-        lookup[src] = torch.arange(b, device=feats.device)
+            enc_b, enc_i = np.nonzero(batch.node_mask)
+            new_pairs = pairs
+        else:
+            old, source = reuse
+            enc_b, enc_i = np.nonzero(batch.node_mask & batch.is_obstacle)
+            obst = batch.is_obstacle
+            new_pairs = pairs[obst[pairs[:, 0], pairs[:, 1]] | obst[pairs[:, 0], pairs[:, 2]]]
+        nodes = hidden = None
+        if len(enc_b):
+            x, h = net.encode_nodes(node_rows(batch, enc_b, enc_i))  # [R, T, 1, C], [R, 1, H]
+            nodes = np.zeros((b, t_len, n, x.shape[-1]), dtype=x.dtype)
+            hidden = np.zeros((b, n, h.shape[-1]), dtype=h.dtype)
+            nodes[enc_b, :, enc_i] = x[:, :, 0]
+            hidden[enc_b, enc_i] = h[:, 0]
+        edges = net.encode_edges(batch, new_pairs) if len(new_pairs) else None
+        if reuse is None:
+            if edges is None:
+                edges = np.zeros((0, t_len, nodes.shape[-1]), dtype=np.float32)
+            return Encodings(nodes, hidden, pairs, edges)
+        if nodes is None:
+            nodes = np.zeros((b, t_len, n, old.nodes.shape[-1]), dtype=old.nodes.dtype)
+            hidden = np.zeros((b, n, old.hidden.shape[-1]), dtype=old.hidden.dtype)
+        ped_b, ped_i = np.nonzero(batch.node_mask & ~batch.is_obstacle)
+        nodes[ped_b, :, ped_i] = old.nodes[source[ped_b], :, ped_i]
+        hidden[ped_b, ped_i] = old.hidden[source[ped_b], ped_i]
+        lookup = np.full(len(old.nodes), -1, dtype=np.int64)
+        lookup[source] = np.arange(b)
         kept = lookup[old.pairs[:, 0]] >= 0
-        old_pairs = old.pairs[kept].clone()
+        old_pairs = old.pairs[kept].copy()
         old_pairs[:, 0] = lookup[old_pairs[:, 0]]
-        edges = torch.cat([old.edges[kept], model.encode_edges(feats, codes, new_pairs, batch.heading)])
-        return Encodings(nodes, hidden, torch.cat([old_pairs, new_pairs]), edges)
+        parts = [old.edges[kept]] + ([edges] if edges is not None else [])
+        return Encodings(nodes, hidden, np.concatenate([old_pairs, new_pairs]), np.concatenate(parts))
 
     def _pass(
         self,
@@ -268,7 +284,7 @@ class TwoPassPredictor:
         tm = self.timings
         t = time.perf_counter()
         scenes = [build_scene(h, p, o) for h, p, o in zip(histories, predicts, obstacles)]
-        batch = collate(scenes).to(self.device)
+        batch = collate_arrays(scenes)
         t1 = time.perf_counter()
         orders = [scene_order(h, self.config.ordering, o) for h, o in zip(histories, obstacles)]
         t2 = time.perf_counter()
@@ -277,19 +293,17 @@ class TwoPassPredictor:
         for k, order in enumerate(orders):
             perm[k, : len(order)] = order
         inv = np.argsort(perm, axis=1)
-        perm_t = torch.from_numpy(perm).to(self.device)
-        inv_t = torch.from_numpy(inv).to(self.device)
         t3 = time.perf_counter()
-        with torch.no_grad():
-            enc = self._encode(batch, reuse)
-            ordered = permute_batch(batch, perm_t)
-            pairs = enc.pairs
-            pairs_m = torch.stack([pairs[:, 0], inv_t[pairs[:, 0], pairs[:, 1]], inv_t[pairs[:, 0], pairs[:, 2]]], dim=1)
-            nodes_m, hidden_m = _gather_nodes(enc.nodes, perm_t, 2), _gather_nodes(enc.hidden, perm_t, 1)
-            neighbours = neighbours_from_pairs(pairs_m, *ordered.node_mask.shape)
-            out, logits = self.model.decode(ordered, nodes_m, hidden_m, enc.edges, neighbours, rows=ordered.predict & ordered.node_mask)
-            out = out.cpu().numpy().astype(np.float64)  # [B, K, T_pred, N, 2], model order
-            probs = torch.softmax(logits, dim=1).cpu().numpy().astype(np.float64)  # [B, K, N]
+        enc = self._encode(batch, reuse)
+        ordered = permute_nodes(batch, perm)
+        pairs = enc.pairs
+        pairs_m = np.stack([pairs[:, 0], inv[pairs[:, 0], pairs[:, 1]], inv[pairs[:, 0], pairs[:, 2]]], axis=1)
+        nodes_m = np.take_along_axis(enc.nodes, perm[:, None, :, None], axis=2)
+        hidden_m = np.take_along_axis(enc.hidden, perm[:, :, None], axis=1)
+        neighbours = neighbour_slots(pairs_m, *ordered.node_mask.shape)
+        out, logits = self.network.decode(ordered, nodes_m, hidden_m, enc.edges, neighbours, ordered.predict & ordered.node_mask)
+        out = out.astype(np.float64)  # [B, K, T_pred, N, 2], model order
+        probs = softmax(logits, axis=1).astype(np.float64)  # [B, K, N]
         t4 = time.perf_counter()
         results = []
         for k, scene in enumerate(scenes):
