@@ -17,6 +17,10 @@ MAX_TRACK_ID = 2**31 - 1
 MAX_COORDINATE_M = 1e7
 #: Namespace selector meaning "every namespace".
 ALL_NAMESPACES = "*"
+#: Ways :meth:`TrackBuffers.history` puts detections on the grid's instants (the ``history_sampling`` parameter).
+HISTORY_SAMPLING = ("interpolate", "latest")
+#: Default tolerance (ns) of the ``"interpolate"`` sampling: half a 0.4 s step.
+HISTORY_TOLERANCE_NS = 200_000_000
 #: Stamp of an empty ring entry.
 _EMPTY = np.iinfo(np.int64).min
 
@@ -168,12 +172,83 @@ class TrackBuffers:
         self.first_stamp[slots] = np.where(self.first_stamp[slots] == _EMPTY, stamps, np.minimum(self.first_stamp[slots], stamps))
         self.jumps[slots] = 0
 
-    def history(self, slots: np.ndarray, t0_end_ns: int, step_length_ns: int) -> np.ndarray:
-        """``[T_OBS, N, 2]``: per step ending at ``t0_end_ns - (T_OBS - 1 - j) * step``, the latest detection in it (NaN if none).
+    def history(self, slots: np.ndarray, t0_end_ns: int, step_length_ns: int, sampling: str = "interpolate",
+                tolerance_ns: int = HISTORY_TOLERANCE_NS) -> np.ndarray:
+        """``[T_OBS, N, 2]``: each track's position at the grid instants ``t0_end_ns - (T_OBS - 1 - j) * step``
+        (NaN = a gap).
 
-        Equal stamps in one step: the first written wins. Cost linear in the detections of the window (a sort of
-        those only), so thousands of held tracks seen once cost little.
+        ``sampling`` (:data:`HISTORY_SAMPLING`):
+
+        - ``"interpolate"``: from the detections nearest each instant, so a tracker at any rate (7 Hz, 13 Hz,
+          jittered stamps) gives the positions at the grid's times. A detection at the instant is taken as is;
+          else the detections just before and after it, each at most ``tolerance_ns`` away, are interpolated
+          linearly; else the nearest detection within ``tolerance_ns`` on one side is extrapolated linearly from
+          the one before it on that side (at most ``2 * tolerance_ns`` apart), or taken as is when there is no
+          such one (a track's first detection); otherwise the instant is a gap. Detections up to ``tolerance_ns``
+          after ``t0_end_ns`` count (the tick runs after t0). A tracker at 2.5 Hz stamped on the grid gets exactly
+          the ``"latest"`` histories.
+        - ``"latest"``: the latest detection in each step ``(instant - step, instant]``, at whatever time in the
+          step it was made.
+
+        Equal stamps of one track: the first written wins. Cost linear in the detections near the window (a sort
+        of those only), so thousands of held tracks seen once cost little.
         """
+        if sampling == "latest":
+            return self._history_latest(slots, t0_end_ns, step_length_ns)
+        if sampling != "interpolate":
+            raise ValueError(f"history sampling {sampling!r} is not one of {list(HISTORY_SAMPLING)}")
+        slots = np.asarray(slots, dtype=np.int64)
+        n, t0, tol = len(slots), int(t0_end_ns), int(tolerance_ns)
+        instants = t0 - (T_OBS - 1 - np.arange(T_OBS, dtype=np.int64)) * int(step_length_ns)  # [T_OBS]
+        lo, hi = int(instants[0]) - 3 * tol, t0 + tol
+        stamps = self.stamps[slots]  # [N, R]
+        n_idx, r_idx = np.nonzero((stamps != _EMPTY) & (stamps >= lo) & (stamps <= hi))
+        hist = np.full((n, T_OBS, 2), np.nan)
+        if len(n_idx) == 0:
+            return hist.transpose(1, 0, 2)
+        st = stamps[n_idx, r_idx]
+        age = (self.head[slots][n_idx] - 1 - r_idx) % RING_SIZE  # 0 = the latest written
+        order = np.lexsort((-age, st, n_idx))  # by track, then stamp; equal stamps: the first written first
+        n_s, st_s, r_s = n_idx[order], st[order], r_idx[order]
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = (n_s[1:] != n_s[:-1]) | (st_s[1:] != st_s[:-1])
+        n_s, st_s, r_s = n_s[first], st_s[first], r_s[first]
+        pos = self.positions[slots[n_s], r_s]  # [M, 2], sorted by (track, stamp)
+        m, span = len(n_s), hi - lo + 1
+        key = n_s * span + (st_s - lo)
+        track = np.arange(n, dtype=np.int64)[:, None]  # [N, 1]
+        a = np.searchsorted(key, track * span + (instants - lo)[None, :], side="right") - 1  # [N, T]: latest <= instant
+
+        def at(i: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            """(the detection index, clipped; whether it is one of this track's)"""
+            c = np.clip(i, 0, m - 1)
+            return c, (i >= 0) & (i < m) & (n_s[c] == track)
+
+        (a, a_ok), (b, b_ok) = at(a), at(a + 1)
+        (a2, a2_ok), (b2, b2_ok) = at(a - 1), at(a + 2)
+        g = instants[None, :]
+        ta, tb = st_s[a], st_s[b]
+        near_a, near_b = a_ok & (g - ta <= tol), b_ok & (tb - g <= tol)
+        exact = a_ok & (ta == g)
+        inter = ~exact & near_a & near_b
+        back = ~exact & ~inter & near_a & a2_ok & (ta - st_s[a2] <= 2 * tol)
+        fwd = ~exact & ~inter & ~near_a & near_b & b2_ok & (st_s[b2] - tb <= 2 * tol)
+        hold_a = ~exact & ~inter & ~back & near_a
+        hold_b = ~exact & ~inter & ~fwd & ~near_a & near_b
+
+        def frac(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+            return (num / np.where(den == 0, 1, den))[..., None]
+
+        pa, pb = pos[a], pos[b]  # [N, T, 2]
+        out = np.where((exact | hold_a)[..., None], pa, np.nan)
+        out = np.where(hold_b[..., None], pb, out)
+        out = np.where(inter[..., None], pa + (pb - pa) * frac(g - ta, tb - ta), out)
+        out = np.where(back[..., None], pa + (pa - pos[a2]) * frac(g - ta, ta - st_s[a2]), out)
+        out = np.where(fwd[..., None], pb + (pos[b2] - pb) * frac(g - tb, st_s[b2] - tb), out)
+        return out.transpose(1, 0, 2)
+
+    def _history_latest(self, slots: np.ndarray, t0_end_ns: int, step_length_ns: int) -> np.ndarray:
+        """:meth:`history` with ``sampling="latest"``."""
         slots = np.asarray(slots, dtype=np.int64)
         n = len(slots)
         stamps = self.stamps[slots]  # [N, R]
