@@ -101,14 +101,14 @@ def block_accuracy(repo: Path) -> list[str]:
         s, cv, c3, lo = m["stgnit"][cond]["sim"], m["cvm"][cond]["sim"], m["cvm3"][cond]["sim"], learned_only(m, cond, "sim")
         label = "`p-c` (sensor view)" if cond == "p-c" else f"`{cond}`"
         lines.append(
-            f"| simulated scenes (walls, doorways, kiosks) | {label} | {pair(s['ade'], s['fde'])} | {pair(lo['ade'], lo['fde'])} "
+            f"| simulated test scenes | {label} | {pair(s['ade'], s['fde'])} | {pair(lo['ade'], lo['fde'])} "
             f"| {pair(s['ade1'], s['fde1'])} | {pair(cv['ade'], cv['fde'])} | {pair(c3['ade'], c3['fde'])} "
             f"| {s['n']} ({sim['incomplete'][cond]['sim']}) |"
         )
     for bag, rel in zip(BAGS, bag_files):
         r = load_json(repo, rel)
         lines.append(
-            f"| bag `{bag}`, replayed through the node | live tracks | {pair(r['ade'], r['fde'])} | - "
+            f"| bag `{bag}` through the node | live tracks | {pair(r['ade'], r['fde'])} | - "
             f"| {pair(r['ade1'], r['fde1'])} | {pair(r['cv']['ade'], r['cv']['fde'])} | {pair(r['cvm3']['ade'], r['cvm3']['fde'])} "
             f"| {r['n']} ({r['n_incomplete']}) |"
         )
