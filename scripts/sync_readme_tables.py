@@ -197,12 +197,12 @@ def block_speed(repo: Path) -> list[str]:
             )
     goals = []
     for n, limit in ((50, 50.0), (200, 250.0)):
-        for th in (1, 2):
-            r = by.get(("stgnit", n, True, th))
-            if r:
-                goals.append(f"{n} with a map on {th} thread{'s' if th > 1 else ''} {r['p99_ms']:.1f} ms "
-                             f"({'met' if r['p99_ms'] <= limit else 'missed'}; goal {limit:.0f})")
-    lines += ["", "Goal p99: " + ", ".join(goals) + "."]
+        got = [(th, by[("stgnit", n, True, th)]["p99_ms"]) for th in (1, 2) if ("stgnit", n, True, th) in by]
+        if got:
+            figures = ", ".join(f"{p99:.1f} ms on {th} thread{'s' if th > 1 else ''} ({'met' if p99 <= limit else 'missed'})"
+                                for th, p99 in got)
+            goals.append(f"p99 at most {limit:.0f} ms at {n} pedestrians with a map: {figures}")
+    lines += ["", "The node's latency goals: " + "; ".join(goals) + "."]
     return lines
 
 
