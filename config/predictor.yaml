@@ -38,3 +38,5 @@
     max_predicted_tracks: 200   # [dynamic] cap on tracks the model predicts per tick (established first); the rest get a fallback
     max_speed_mps: 10.0         # [dynamic] m/s: a detection implying a faster move is rejected (impossible_jump)
     scene_split_m: 50.0         # [dynamic] m: tracks this far from every other are predicted as a scene of their own; 0 = one scene
+    history_sampling: interpolate  # [dynamic] 'interpolate': positions at the 0.4 s grid's instants (trackers at any rate); 'latest': the latest detection in each step
+    history_tolerance_s: 0.2    # [dynamic] s: detections this near a grid instant give its position; none that near leaves a gap

@@ -727,7 +727,8 @@ class PredictionService:
         history = np.full((T_OBS, len(slots), 2), np.nan)
         for d in np.unique(shift).tolist():  # one binning per t0 (one, unless trackers lag differently)
             cols = np.flatnonzero(shift == d)
-            history[:, cols] = buf.history(slots[cols], stamp_ns - d * self.step_ns, self.step_ns)
+            history[:, cols] = buf.history(slots[cols], stamp_ns - d * self.step_ns, self.step_ns, cfg.history_sampling,
+                                           cfg.history_tolerance_ns)
         in_window = observed_mask(history).any(axis=0)
         slots, history, shift = slots[in_window], history[:, in_window], shift[in_window]
         nodes = self._usable_obstacle_nodes(stamp_ns)

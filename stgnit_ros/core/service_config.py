@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from stgnit_ros.config import STEP_S
-from stgnit_ros.core.tracks import ALL_NAMESPACES
+from stgnit_ros.core.tracks import ALL_NAMESPACES, HISTORY_SAMPLING
 
 
 def _param(default: Any, description: str, lo: float | None = None, hi: float | None = None) -> Any:
@@ -79,6 +79,15 @@ class ServiceConfig:
         10.0, "m/s: a detection implying a faster move since the track's previous one is rejected (impossible_jump); "
         "three in a row restart the track there", 0.5, 1000.0,
     )
+    history_sampling: str = _param(
+        "interpolate", "how detections become the 0.4 s history: 'interpolate' (each track's position at the grid's "
+        "instants, from the detections around them: trackers at any rate and with jittered stamps) or 'latest' (the "
+        "latest detection in each step, at whatever time in the step it was made)",
+    )
+    history_tolerance_s: float = _param(
+        0.2, "s: with history_sampling 'interpolate', detections at most this far from a grid instant give its "
+        "position (interpolated, or extrapolated from one side); none that near leaves a gap", 0.01, 0.4,
+    )
     scene_split_m: float = _param(
         50.0, "m: tracks farther than this from every track of a group are predicted as a separate scene (an outlier "
         "cannot move the others' predictions); 0 = one scene", 0.0, 1e7,
@@ -90,6 +99,7 @@ class ServiceConfig:
         "stale_timeout_s", "max_latency_s", "track_namespaces", "tick_delay_s", "edge_radius", "obstacle_edge_radius",
         "edge_radius_min_tracks", "publish_fallback", "fallback_radius_m", "cloud_horizon_s", "cloud_modes",
         "cloud_min_probability", "cloud_inflation_m", "max_predicted_tracks", "max_speed_mps", "scene_split_m",
+        "history_sampling", "history_tolerance_s",
     })
     #: Values of ``cloud_modes``.
     CLOUD_MODES: ClassVar[tuple[str, ...]] = ("all", "top1", "above")
@@ -120,8 +130,15 @@ class ServiceConfig:
             raise ValueError(f"track_namespaces is empty: use ['{ALL_NAMESPACES}'] for all namespaces")
         if not self.global_frame or self.global_frame.startswith("/"):
             raise ValueError(f"global_frame = {self.global_frame!r}: give a tf2 frame name such as 'map' or 'odom' (no leading '/')")
+        if self.history_sampling not in HISTORY_SAMPLING:
+            raise ValueError(f"history_sampling = {self.history_sampling!r} is not one of {list(HISTORY_SAMPLING)}")
         if self.cloud_modes not in self.CLOUD_MODES:
             raise ValueError(f"cloud_modes = {self.cloud_modes!r} is not one of {list(self.CLOUD_MODES)}")
+
+    @property
+    def history_tolerance_ns(self) -> int:
+        """``history_tolerance_s`` in nanoseconds."""
+        return round(self.history_tolerance_s * 1e9)
 
     @property
     def period_ns(self) -> int:

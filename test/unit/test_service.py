@@ -79,9 +79,13 @@ def test_missing_model_and_too_many_modes_are_clear_errors(small_checkpoint: Pat
         PredictionService.from_config(ServiceConfig(model_path=str(small_checkpoint), num_modes=5))
 
 
+@pytest.mark.parametrize("sampling", ["interpolate", "latest"])
 @pytest.mark.parametrize("tracker_hz", [2.5, 10.0, 30.0])
-def test_trackers_at_any_rate_fill_the_step_grid(small_checkpoint: Path, tracker_hz: float) -> None:
-    service, _ = make_service(small_checkpoint)
+def test_trackers_at_any_rate_fill_the_step_grid(small_checkpoint: Path, tracker_hz: float, sampling: str) -> None:
+    """Detections at 2.5, 10 and 30 Hz from inside the step ending at B0: 'latest' bins them (the latest in each
+    step); 'interpolate' gives the walker's positions at the step instants, the first one extrapolated from the
+    detections just after it (within history_tolerance_s)."""
+    service, _ = make_service(small_checkpoint, history_sampling=sampling)
     period = round(1e9 / tracker_hz)
     stamps = np.arange(B0 + period - STEP, B0 + 4 * STEP, period)  # starts inside the step that ends at B0
     detections = []
@@ -94,12 +98,19 @@ def test_trackers_at_any_rate_fill_the_step_grid(small_checkpoint: Path, tracker
         observe(service, [1, 2], int(s), receive)
         detections += [(int(s), i, walker(i, int(s))) for i in (1, 2)]
     results += [service.tick(t) for t in ticks]
-    assert [len(r.ids) for r in results] == [0, 0, 2, 2]  # observed at 3 steps after 3 ticks
+    early = sampling == "interpolate" and tracker_hz > 2.5  # the instant B0 - STEP is within 0.2 s of a detection
+    assert [len(r.ids) for r in results] == ([0, 2, 2, 2] if early else [0, 0, 2, 2])  # observed at 3 steps
     for n, r in enumerate(results):
         assert r.stamp_ns == B0 + n * STEP
         for i in (1, 2):
-            np.testing.assert_array_equal(r.history[:, column(r, i)], expected_history(detections, i, r.stamp_ns))
-    assert results[-1].incomplete.all()  # 4 of 8 steps seen
+            if sampling == "latest":
+                np.testing.assert_array_equal(r.history[:, column(r, i)], expected_history(detections, i, r.stamp_ns))
+            else:
+                instants = r.stamp_ns - (7 - np.arange(8)) * STEP
+                seen = instants >= int(stamps[0]) - ServiceConfig().history_tolerance_ns
+                expect = np.where(seen[:, None], walker(i, instants), np.nan)
+                np.testing.assert_allclose(r.history[:, column(r, i)], expect, atol=1e-9)
+    assert results[-1].incomplete.all()  # 4 (5 with the early instant) of 8 steps seen
     assert service.dropped == {}
 
 
