@@ -260,6 +260,30 @@ def block_sweep(repo: Path) -> list[str]:
     return lines
 
 
+def block_bundled_bags(repo: Path) -> list[str]:
+    """The bundled bags' contents, from the occlusion report each bag's metadata carries."""
+    import yaml
+
+    lines = [
+        "Source: the occlusion report (`stgnit.report`, written by `stgnit-convert`) in "
+        + ", ".join(f"`bags/{b}/metadata.yaml`" for b in sorted(BAGS)) + "; sizes of the bag folders.",
+        "",
+        "| bag | layout, seed | pedestrians | observations gt / tracks | hidden | incomplete histories (tracks / gt) | size |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for bag in sorted(BAGS):
+        meta = yaml.safe_load((repo / f"bags/{bag}/metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        rep = json.loads(meta["custom_data"]["stgnit.report"])
+        c, h, sim = rep["counts"], rep["histories"], rep["simulation"]
+        size = sum(f.stat().st_size for f in (repo / f"bags/{bag}").iterdir() if f.is_file())
+        lines.append(
+            f"| `bags/{bag}` | {sim['layout']}, {sim['seed']} | {rep['pedestrians']} | {c['observations_gt']} / "
+            f"{c['observations_tracks']} | {100 * c['hidden_total'] / c['observations_gt']:.1f} % | {100 * h['incomplete_share']:.1f} % of "
+            f"{h['predicted']} / {100 * h['ground_truth_incomplete_share']:.1f} % | {size / 1e6:.2f} MB ({size:,} bytes) |"
+        )
+    return lines
+
+
 # --- repository ------------------------------------------------------------------------------------
 
 
@@ -295,6 +319,7 @@ BLOCKS: dict[str, Callable[[Path], list[str]]] = {
     "training": block_training,
     "clone-size": block_clone_size,
     "sweep": block_sweep,
+    "bundled-bags": block_bundled_bags,
 }
 
 
