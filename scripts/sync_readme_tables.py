@@ -159,6 +159,22 @@ def block_demo_caption(repo: Path) -> list[str]:
     ]
 
 
+def block_demo_replay(repo: Path) -> list[str]:
+    """What ``make demo`` prints for the bundled bag, as a sentence."""
+    rel = "docs/results/sim_doorway.json"
+    r = load_json(repo, rel)
+    cv, c3 = r["cv"], r["cvm3"]
+    return [
+        f"For example `bags/sim_doorway` with the shipped default model (`make demo`; `{rel}`): "
+        f"{r['n']} model predictions scored, {r['n_incomplete']} of them with an incomplete history; "
+        f"minADE_3 {r['ade']:.3f} / minFDE_3 {r['fde']:.3f} m; on the same predictions constant velocity "
+        f"{cv['ade']:.3f} / {cv['fde']:.3f} and CVM-3 {c3['ade']:.3f} / {c3['fde']:.3f} (fan angle {c3['angle_deg']:g} degrees; "
+        f"model / CVM-3 = {ratio(r['ade'], c3['ade'])} x ADE, {ratio(r['fde'], c3['fde'])} x FDE), and the model's first path "
+        f"alone ADE_1 {r['ade1']:.3f} / FDE_1 {r['fde1']:.3f} m ({ratio(r['ade1'], cv['ade'])} x constant velocity). "
+        "Fallbacks are not scored.",
+    ]
+
+
 # --- speed ----------------------------------------------------------------------------------------
 
 
@@ -320,6 +336,7 @@ BLOCKS: dict[str, Callable[[Path], list[str]]] = {
     "clone-size": block_clone_size,
     "sweep": block_sweep,
     "bundled-bags": block_bundled_bags,
+    "demo-replay": block_demo_replay,
 }
 
 
