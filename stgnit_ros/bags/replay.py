@@ -278,8 +278,8 @@ def ratio(value: float, baseline: float) -> str:
     """``value / baseline`` as ``"0.93 x"``, or why there is none (a baseline error of 0 or no figure)."""
     if not (np.isfinite(value) and np.isfinite(baseline)):
         return "n/a"
-    if baseline == 0.0:
-        return "n/a (baseline error 0)" if value else "1.00 x (both 0)"
+    if abs(baseline) < 1e-9:  # below a nanometre: exact, and a ratio to it says nothing
+        return "n/a (baseline error 0)" if abs(value) >= 1e-9 else "1.00 x (both 0)"
     return f"{value / baseline:.2f} x"
 
 
