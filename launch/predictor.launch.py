@@ -14,8 +14,11 @@ Arguments (``ros2 launch stgnit_ros predictor.launch.py --show-args``):
   lifecycle manager (``nav2_lifecycle_manager`` or ``ros2 lifecycle set``);
 - ``log_level`` (info): the node's log level;
 - ``rviz`` (false): also start rviz2 with ``rviz/stgnit.rviz`` (``rviz_config`` for another file);
-- ``tracks``, ``map``: topics the inputs are remapped to; ``predicted_paths``, ``predicted_points``:
+- ``tracks``, ``tracks_poses``, ``map``: topics the inputs are remapped to; ``predicted_paths``, ``predicted_points``:
   topics the outputs are remapped to (relative names resolve in ``namespace``).
+
+``/tf`` and ``/tf_static`` are remapped to ``tf`` and ``tf_static`` (as Nav2's bringup does), so on a
+namespaced robot the node reads that robot's transforms.
 
 Needs the ``launch`` and ``launch_ros`` packages of a ROS 2 install; without them run the
 executable directly (``ros2 run stgnit_ros predictor`` or the venv's ``predictor``) with ``--ros-args``.
@@ -39,11 +42,15 @@ ARGUMENTS = [
     ("rviz", "false", "also start rviz2 with the package's RViz config"),
     ("rviz_config", None, "RViz config used when rviz is true"),
     ("tracks", "tracks", "input: the tracker's visualization_msgs/MarkerArray topic"),
+    ("tracks_poses", "tracks_poses", "input: a geometry_msgs/PoseArray tracker (pose index = track id)"),
     ("map", "map", "input: nav_msgs/OccupancyGrid topic"),
     ("predicted_paths", "predicted_paths", "output: visualization_msgs/MarkerArray of the predicted paths"),
     ("predicted_points", "predicted_points", "output: sensor_msgs/PointCloud2 of the predicted points (Nav2 source)"),
 ]
-TOPICS = ("tracks", "map", "predicted_paths", "predicted_points")
+TOPICS = ("tracks", "tracks_poses", "map", "predicted_paths", "predicted_points")
+#: tf2's listener subscribes the absolute /tf and /tf_static; as in Nav2's bringup they are remapped to the relative
+#: names, so a node in namespace robot1 reads /robot1/tf (with an empty namespace they stay /tf and /tf_static).
+TF_REMAPS = [("/tf", "tf"), ("/tf_static", "tf_static")]
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -67,7 +74,7 @@ def generate_launch_description() -> LaunchDescription:
             LaunchConfiguration("params_file"),
             {**sim_time, "autostart": ParameterValue(LaunchConfiguration("autostart"), value_type=bool)},
         ],
-        remappings=[(topic, LaunchConfiguration(topic)) for topic in TOPICS],
+        remappings=[*TF_REMAPS, *((topic, LaunchConfiguration(topic)) for topic in TOPICS)],
         arguments=["--ros-args", "--log-level", LaunchConfiguration("log_level")],
     )
     # The RViz config names absolute topics (/tracks, ...); in the node's namespace they are remapped to

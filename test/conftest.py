@@ -175,9 +175,10 @@ def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
         else:
             src.mkdir(parents=True, exist_ok=True)
             shutil.copy2(REPO / name, src / name)
-    colcon = Path(sys.executable).parent / "colcon"
+    # as docs/node.md's recipe builds: `python -m colcon build` with the environment's own Python, so the installed
+    # entry point's shebang is that Python (test_colcon.py checks it can import the node's dependencies)
     proc = subprocess.run(
-        [str(colcon), "build", "--event-handlers", "console_direct-", "--base-paths", "src"],
+        [sys.executable, "-m", "colcon", "build", "--event-handlers", "console_direct-", "--base-paths", "src"],
         cwd=ws, capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, f"colcon build failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"

@@ -55,11 +55,46 @@ def test_colcon_install_contains_the_weights(colcon_install: Path) -> None:
         assert installed[name].read_bytes() == (REPO / "stgnit_ros" / "weights" / name).read_bytes(), name
 
 
-def test_installed_executable_starts_and_fails_clearly_without_a_model(colcon_install: Path, tmp_path: Path) -> None:
+def shebang_interpreter(script: Path) -> list[str]:
+    """The interpreter command of ``script``'s ``#!`` line (``/usr/bin/env python3`` is two words)."""
+    first = script.read_text().splitlines()[0]
+    assert first.startswith("#!"), first
+    return first[2:].split()
+
+
+def test_installed_entry_point_interpreter_imports_the_nodes_dependencies(colcon_install: Path) -> None:
+    """What ``ros2 run stgnit_ros predictor`` executes is run by its shebang's interpreter: that interpreter, in the
+    sourced workspace, must import torch, rclpy and the node. A plain ``colcon build`` from the system's colcon writes
+    ``#!/usr/bin/python3``, which here (as on a robot whose torch lives in a venv) has no torch: the import fails, so
+    this test catches that build."""
+    interpreter = shebang_interpreter(executable(colcon_install))
+    imports = "import torch, numpy, scipy, yaml, rclpy, lifecycle_msgs, stgnit_ros.ros.node; print(torch.__version__)"
+    proc = sourced(colcon_install, " ".join(interpreter) + f" -c '{imports}'")
+    assert proc.returncode == 0, f"{interpreter} cannot import the node's dependencies:\n{proc.stderr[-2000:]}"
+    assert proc.stdout.strip().split(".")[0].isdigit()  # torch's version: the real torch, not a namespace package
+
+
+def test_installed_executable_without_a_model_stays_up_unconfigured_and_says_why(colcon_install: Path, tmp_path: Path) -> None:
+    """A missing model with autostart: the process does not exit; it logs why, stays unconfigured (a lifecycle manager
+    sees it and /diagnostics reports ERROR), and exits 0 on SIGINT. Catches the old exit with status 1 that took the
+    node out of a bringup."""
+    import signal
+    import time
+
     missing = tmp_path / "missing.pt"
-    proc = sourced(colcon_install, f"{executable(colcon_install)} --ros-args -p model_path:={missing}")
-    assert proc.returncode == 1
-    assert "does not exist" in proc.stdout + proc.stderr and str(missing) in proc.stdout + proc.stderr
+    command = f". {colcon_install}/setup.sh && exec {executable(colcon_install)} --ros-args -p model_path:={missing}"
+    proc = subprocess.Popen(["bash", "-c", command], cwd=colcon_install.parent, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(8.0)  # start-up of a fresh interpreter with torch; the node must still be running after it
+        assert proc.poll() is None, proc.stdout.read()
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out
+    assert "does not exist" in out and str(missing) in out and "stays unconfigured" in out
 
 
 LAUNCH = REPO / "launch" / "predictor.launch.py"
@@ -103,7 +138,7 @@ def test_package_xml_and_licence() -> None:
     root = ET.parse(REPO / "package.xml").getroot()
     depends = {e.text for e in root.iter("exec_depend")}
     assert {"launch", "launch_ros", "rcl_interfaces", "builtin_interfaces", "lifecycle_msgs", "rclpy"} <= depends
-    assert "python3-pytorch-pip" in depends and "python-pytorch-pip" not in depends  # the legacy key is end-of-life
+    assert {"python3-torch", "tf2_ros_py", "ros2launch"} <= depends and "tf2_ros" not in depends  # test/unit/test_package_keys.py
     assert root.findtext("license") == "Apache-2.0"
     licence = (REPO / "LICENSE").read_text()
     assert "Apache License" in licence and "Version 2.0, January 2004" in licence and "END OF TERMS AND CONDITIONS" in licence
