@@ -7,12 +7,12 @@ Usage:
 
 A generated block in a Markdown file (README.md, docs/*.md) is
 
-    <!-- generated: NAME -->
+    <!-- generated: NAME [ARG ...] -->
     ...lines written by BLOCKS[NAME]...
     <!-- /generated -->
 
-Everything between the two markers is replaced by what ``BLOCKS[NAME](repo)`` returns, read from
-the results files named in its first line (``stgnit-eval``'s JSON, the bag replays' JSON,
+Everything between the two markers is replaced by what ``BLOCKS[NAME](repo, *ARGS)`` returns,
+read from the results files named in its first line (``stgnit-eval``'s JSON, the bag replays' JSON,
 ``stgnit-bench``'s results, the shipped checkpoints' stored recipes, the clone measurement).
 Text outside the blocks is never touched. ``test/unit/test_doc_figures.py`` fails when a block
 differs from what its files give, and when a measured figure stands outside a block.
@@ -32,7 +32,7 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 #: Markdown files that may hold generated blocks.
 DOC_FILES = ("README.md", "docs/*.md")
-BEGIN = re.compile(r"^<!-- generated: ([a-z0-9_-]+) -->$")
+BEGIN = re.compile(r"^<!-- generated: ([a-z0-9_-]+)((?: [^ ]+)*) -->$")
 END = "<!-- /generated -->"
 
 ETH_UCY = "docs/results/eth_ucy.json"
@@ -327,7 +327,23 @@ def block_clone_size(repo: Path) -> list[str]:
     ]
 
 
-BLOCKS: dict[str, Callable[[Path], list[str]]] = {
+def block_table(repo: Path, rel: str, index: str = "1") -> list[str]:
+    """The ``index``-th (from 1) Markdown table of the results file ``rel`` (a tool's ``.md`` or ``.txt`` output), as it is."""
+    lines = (repo / rel).read_text().splitlines()
+    found, k = [], 0
+    while k < len(lines):
+        if lines[k].startswith("|"):
+            j = k
+            while j < len(lines) and lines[j].startswith("|"):
+                j += 1
+            found.append(lines[k:j])
+            k = j
+        else:
+            k += 1
+    return [source_line(rel) + (f" (table {index})" if len(found) > 1 else ""), ""] + found[int(index) - 1]
+
+
+BLOCKS: dict[str, Callable[..., list[str]]] = {
     "accuracy": block_accuracy,
     "accuracy-ratios": block_accuracy_ratios,
     "demo-caption": block_demo_caption,
@@ -337,6 +353,7 @@ BLOCKS: dict[str, Callable[[Path], list[str]]] = {
     "sweep": block_sweep,
     "bundled-bags": block_bundled_bags,
     "demo-replay": block_demo_replay,
+    "table": block_table,
 }
 
 
@@ -350,7 +367,7 @@ def doc_files(repo: Path) -> list[Path]:
     return out
 
 
-def render(lines: list[str], repo: Path, blocks: dict[str, Callable[[Path], list[str]]] | None = None) -> tuple[list[str], list[str]]:
+def render(lines: list[str], repo: Path, blocks: dict[str, Callable[..., list[str]]] | None = None) -> tuple[list[str], list[str]]:
     """``(new lines, names of the blocks that changed)``; raises ``ValueError`` on an unknown or unclosed block."""
     blocks = BLOCKS if blocks is None else blocks
     out, changed, k = [], [], 0
@@ -360,16 +377,16 @@ def render(lines: list[str], repo: Path, blocks: dict[str, Callable[[Path], list
         k += 1
         if not m:
             continue
-        name = m.group(1)
+        name, args = m.group(1), m.group(2).split()
         if name not in blocks:
             raise ValueError(f"unknown generated block {name!r}")
         try:
             end = lines.index(END, k)
         except ValueError:
             raise ValueError(f"generated block {name!r} is not closed with {END!r}") from None
-        new = blocks[name](repo)
+        new = blocks[name](repo, *args)
         if new != lines[k:end]:
-            changed.append(name)
+            changed.append(" ".join([name, *args]))
         out += new
         k = end
     return out, changed

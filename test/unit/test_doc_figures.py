@@ -65,10 +65,10 @@ def test_generated_blocks_match_their_results_files() -> None:
 def test_every_readme_block_has_content() -> None:
     """Catches a block whose generator returns nothing (an empty table would pass the comparison)."""
     lines = (REPO / "README.md").read_text().splitlines()
-    names = [m.group(1) for m in map(sync.BEGIN.match, lines) if m]
-    assert {"accuracy", "speed", "demo-caption", "training", "clone-size"} <= set(names)
-    for name in names:
-        assert any(re.search(r"\d", line) for line in sync.BLOCKS[name](REPO)), name
+    blocks = [(m.group(1), m.group(2).split()) for m in map(sync.BEGIN.match, lines) if m]
+    assert {"accuracy", "speed", "demo-caption", "training", "clone-size"} <= {name for name, _ in blocks}
+    for name, args in blocks:
+        assert any(re.search(r"\d", line) for line in sync.BLOCKS[name](REPO, *args)), name
 
 
 def test_an_edited_figure_fails_the_check() -> None:
@@ -98,6 +98,15 @@ def test_a_changed_results_file_fails_the_check(tmp_path: Path) -> None:
     current, _ = sync.render((REPO / "README.md").read_text().splitlines(), REPO)
     _, changed = sync.render(current, tmp_path, blocks)
     assert set(changed) == {"accuracy", "accuracy-ratios"}
+
+
+def test_a_table_block_copies_its_file(tmp_path: Path) -> None:
+    """Catches a ``table`` block that does not follow the file it names, or picks the wrong table."""
+    (tmp_path / "r.md").write_text("# x\n\n| a |\n|---|\n| 1.5 |\n\ntext\n\n| b |\n|---|\n| 2.5 |\n")
+    doc = ["<!-- generated: table r.md 2 -->", "| b |", "|---|", "| 2.6 |", sync.END]
+    new, changed = sync.render(doc, tmp_path)
+    assert changed == ["table r.md 2"] and new[-2] == "| 2.5 |"
+    assert sync.render(new, tmp_path)[1] == []
 
 
 def test_an_unknown_or_unclosed_block_is_refused() -> None:
