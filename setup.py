@@ -10,7 +10,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={"stgnit_ros.weights": ["*.pt", "*.json", "*.jsonl"]},
+    package_data={"stgnit_ros.weights": ["*.pt", "*.json", "*.jsonl", "*.onnx"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml", "LICENSE"]),
@@ -34,6 +34,7 @@ setup(
             "stgnit-convert = stgnit_ros.bags.convert:main",
             "stgnit-bench = stgnit_ros.tools.bench:main",
             "stgnit-scenarios = stgnit_ros.tools.scenarios:main",
+            "stgnit-export = stgnit_ros.tools.export:main",
             "predictor = stgnit_ros.ros.node:main",
         ],
     },

@@ -509,7 +509,8 @@ class STGNIT(nn.Module):
                 disp = disp + last_vel[:, None, None, :]
             paths = torch.cumsum(disp, dim=1) + last_pos[:, None, None, :]
             start = last_pos
-        steps = torch.diff(paths, dim=1, prepend=start[:, None, None, :].expand(-1, 1, paths.shape[2], -1))
+        full = torch.cat([start[:, None, None, :].expand(-1, 1, paths.shape[2], -1), paths], dim=1)
+        steps = full[:, 1:] - full[:, :-1]  # torch.diff with the start prepended (no ONNX op for diff)
         if cfg.agent_frame:
             steps = into_frame(steps, hd) / cfg.agent_scale
         return paths, steps

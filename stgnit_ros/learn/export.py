@@ -1,0 +1,214 @@
+"""Export a trained STGN-IT checkpoint to ONNX: its three stages as three graphs, and a sidecar JSON.
+
+``<stem>.nodes.onnx``, ``<stem>.edges.onnx`` and ``<stem>.decode.onnx`` are ``STGNIT.encode_batch_nodes``,
+``encode_batch_edges`` and ``decode`` (both passes use them: pass 2 encodes only its new nodes and
+edges and decodes again, the mode head included); ``<stem>.onnx.json`` holds the model config,
+the checkpoint's SHA-256 and every tensor's name, dtype and shape. The inputs of each graph
+are taken from the stage calls of a real two-pass prediction (:class:`RecordingNetwork`), so they
+are the :class:`core.graph.GraphBatch` fields the shipped network has, whatever they are; sizes of
+scenes, nodes, edges and neighbour slots are dynamic. Layout and names: ``docs/onnx.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from stgnit_ros.core.graph import GraphBatch, batch_from_inputs, node_axis
+from stgnit_ros.core.inference import (
+    ENCODINGS,
+    NEIGHBOUR_FIELDS,
+    OUTPUTS,
+    PAIRS,
+    ROWS,
+    STAGES,
+    TorchNetwork,
+    decode_feeds,
+    load_network,
+    onnx_paths,
+    sha256,
+)
+from stgnit_ros.core.model import STGNIT
+from stgnit_ros.core.neighbours import Neighbours
+from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
+from stgnit_ros.core.predictor import TwoPassPredictor
+
+#: ONNX operator set of the exported graphs (ONNX Runtime 1.14 and later run it).
+OPSET = 17
+
+
+class RecordingNetwork:
+    """A :class:`core.inference.Network` that runs another and keeps each stage's last inputs by name."""
+
+    def __init__(self, network: Any) -> None:
+        self.network = network
+        self.name = network.name
+        self.calls: dict[str, dict[str, np.ndarray]] = {}
+
+    def encode_nodes(self, batch: GraphBatch) -> tuple[np.ndarray, np.ndarray]:
+        self.calls["nodes"] = dict(batch.inputs())
+        return self.network.encode_nodes(batch)
+
+    def encode_edges(self, batch: GraphBatch, pairs: np.ndarray) -> np.ndarray:
+        self.calls["edges"] = {**batch.inputs(), PAIRS: pairs}
+        return self.network.encode_edges(batch, pairs)
+
+    def decode(self, batch: GraphBatch, nodes: np.ndarray, hidden: np.ndarray, edges: np.ndarray, neighbours: Neighbours,
+               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.calls["decode"] = {**batch.inputs(), "nodes": nodes, "hidden": hidden, "edges": edges, **decode_feeds(neighbours, rows)}
+        return self.network.decode(batch, nodes, hidden, edges, neighbours, rows)
+
+
+class StageModule(nn.Module):
+    """One stage of ``model`` as a module of plain tensors in the order of ``names`` (for ``torch.onnx.export``)."""
+
+    def __init__(self, model: STGNIT, stage: str, names: list[str]) -> None:
+        super().__init__()
+        self.model, self.stage, self.names = model, stage, names
+
+    def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        values = dict(zip(self.names, tensors))
+        extra = {PAIRS, ROWS, *ENCODINGS, *NEIGHBOUR_FIELDS}
+        batch = batch_from_inputs({k: v for k, v in values.items() if k not in extra})
+        if self.stage == "nodes":
+            return self.model.encode_batch_nodes(batch)
+        if self.stage == "edges":
+            return (self.model.encode_batch_edges(batch, values[PAIRS]),)
+        nb = Neighbours(values["edge_slot"], values["sender"], values["slot_mask"])
+        return self.model.decode(batch, values["nodes"], values["hidden"], values["edges"], nb, rows=values[ROWS])
+
+
+def dynamic_axes(name: str, value: np.ndarray) -> dict[int, str]:
+    """Named dynamic axes of a stage tensor (``B`` scenes, ``N`` nodes, ``P`` edges, ``R`` = B * N rows, ``D`` slots)."""
+    if name == PAIRS or name == "edges":
+        return {0: "P"}
+    if name in NEIGHBOUR_FIELDS:
+        return {0: "R", 1: "D"}
+    if name in ("nodes", ROWS):
+        return {0: "B", 2 if name == "nodes" else 1: "N"}
+    if name == "hidden":
+        return {0: "B", 1: "N"}
+    return {0: "B", node_axis(name): "N"}
+
+
+OUTPUT_AXES = {"nodes": {0: "B", 2: "N"}, "hidden": {0: "B", 1: "N"}, "edges": {0: "P"},
+               "paths": {0: "B", 3: "N"}, "logits": {0: "B", 2: "N"}}
+
+
+def example_scenes(seed: int = 0, n: int = 14, t_obs: int = 8) -> tuple[list[np.ndarray], OccupancyMap]:
+    """Two scenes of walkers with gaps (``[T_obs, N, 2]``) beside walls and pillars: a prediction of both
+    passes, every stage called with more than one scene and node."""
+    rng = np.random.default_rng(seed)
+    hists = []
+    for k, count in enumerate((n, n // 2 + 1)):
+        start = rng.uniform(-3, 3, (count, 2)) + np.array([8.0 * k, 0.0])
+        vel = rng.normal(0, 0.5, (count, 2))
+        steps = np.arange(t_obs)[:, None, None] - (t_obs - 1)
+        h = start[None] + steps * vel[None] * 0.4
+        h[rng.random((t_obs, count)) < 0.15] = np.nan
+        h[-1, : count - 1] = start[: count - 1]  # seen at t0 (one is not)
+        hists.append(h)
+    occ = np.zeros((200, 300), dtype=bool)
+    occ[:, 140:143] = True
+    for r, c in rng.integers(0, 195, (40, 2)):
+        occ[r : r + 3, c : c + 3] = True
+    return hists, OccupancyMap(occ, 0.1, np.array([-10.0, -10.0]))
+
+
+def record_stages(model: STGNIT, predictor_config: Any) -> dict[str, dict[str, np.ndarray]]:
+    """The inputs of each stage, by name, from a two-pass prediction of :func:`example_scenes`."""
+    recorder = RecordingNetwork(TorchNetwork(model))
+    predictor = TwoPassPredictor(recorder, predictor_config)
+    hists, grid = example_scenes(t_obs=model.config.t_obs)
+    nodes = ObstacleNodes(grid, predictor.config.obstacles)
+    predictor.predict_many(hists, [nodes] * len(hists))
+    missing = [s for s in STAGES if s not in recorder.calls]
+    if missing:
+        raise RuntimeError(f"the example prediction did not run the stages {missing}")
+    return recorder.calls
+
+
+@dataclass
+class ExportResult:
+    """Paths written by :func:`export_checkpoint` and the largest torch / ONNX Runtime difference on the example."""
+
+    files: dict[str, Path]
+    max_abs_diff: float
+
+
+def export_checkpoint(checkpoint: Path | str, out_dir: Path | str | None = None, verify: bool = True) -> ExportResult:
+    """Write the ONNX files of ``checkpoint`` (beside it, or in ``out_dir``) and check them against torch.
+
+    Returns the files and, with ``verify``, the largest absolute difference of any stage output
+    between ONNX Runtime and torch on the example inputs (a ``RuntimeError`` above 1e-4).
+    """
+    checkpoint = Path(checkpoint)
+    network, config = load_network(checkpoint, "torch")
+    model = network.model.eval()
+    target = checkpoint if out_dir is None else Path(out_dir) / checkpoint.name
+    files = onnx_paths(target)
+    calls = record_stages(model, config)
+    meta: dict[str, Any] = {
+        "format": "stgnit-onnx-1",
+        "checkpoint": checkpoint.name,
+        "checkpoint_sha256": sha256(checkpoint),
+        "config": config.to_dict(),
+        "opset": OPSET,
+        "torch": torch.__version__,
+        "stages": {},
+    }
+    for stage in STAGES:
+        values = calls[stage]
+        names = list(values)
+        module = StageModule(model, stage, names).eval()
+        args = tuple(torch.from_numpy(np.ascontiguousarray(values[k])) for k in names)
+        axes = {k: dynamic_axes(k, values[k]) for k in names}
+        axes.update({k: OUTPUT_AXES[k] for k in OUTPUTS[stage]})
+        with warnings.catch_warnings(), torch.no_grad():
+            warnings.simplefilter("ignore")  # the tracer's notes on shapes read as Python numbers and the legacy exporter's
+            torch.onnx.export(module, args, str(files[stage]), dynamo=False, opset_version=OPSET, input_names=names,
+                              output_names=list(OUTPUTS[stage]), dynamic_axes=axes, do_constant_folding=True)
+        meta["stages"][stage] = {
+            "file": files[stage].name,
+            "inputs": {k: {"dtype": str(values[k].dtype), "shape": _shape(values[k].shape, axes[k])} for k in names},
+            "outputs": list(OUTPUTS[stage]),
+        }
+    files["config"].write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
+    diff = verify_export(model, files, calls) if verify else float("nan")
+    if verify and not diff <= 1e-4:
+        raise RuntimeError(f"{checkpoint.name}: ONNX Runtime differs from torch by {diff:.3g} on the example")
+    return ExportResult(files, diff)
+
+
+def _shape(shape: tuple[int, ...], axes: dict[int, str]) -> list[int | str]:
+    return [axes.get(k, int(s)) for k, s in enumerate(shape)]
+
+
+def verify_export(model: STGNIT, files: dict[str, Path], calls: dict[str, dict[str, np.ndarray]]) -> float:
+    """Largest absolute difference between the ONNX graphs (run by ONNX Runtime) and torch on ``calls``."""
+    import onnxruntime as ort
+
+    worst = 0.0
+    for stage in STAGES:
+        values = calls[stage]
+        sess = ort.InferenceSession(str(files[stage]), providers=["CPUExecutionProvider"])
+        got = sess.run(None, {i.name: values[i.name] for i in sess.get_inputs()})
+        with torch.no_grad():
+            want = StageModule(model, stage, list(values))(*(torch.from_numpy(np.ascontiguousarray(v)) for v in values.values()))
+        for g, w in zip(got, want):
+            worst = max(worst, float(np.abs(g - w.numpy()).max()) if g.size else 0.0)
+    return worst
+
+
+def shipped_checkpoints(weights: Path | str | None = None) -> list[Path]:
+    """Every checkpoint of the shipped weights folder (``stgnit_ros/weights/*.pt``)."""
+    from stgnit_ros.weights import weights_dir
+
+    return sorted(Path(weights or weights_dir()).glob("*.pt"))

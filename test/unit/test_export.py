@@ -1,0 +1,143 @@
+"""The ONNX export (``learn/export.py``) and the ONNX Runtime backend give the torch network's outputs.
+
+Random-initialised networks of every exportable configuration (the default, the agent frame with
+anchored modes, the first network) are exported to a temporary folder and run through the
+two-pass predictor by both backends on scenes of 1 to 300 pedestrians, with history gaps, with and
+without obstacle nodes, and with empty edge sets; paths and mode probabilities must agree to 1e-5.
+Breaks caught: a stage that does not survive the export (scatter with repeated indices, an op ORT
+cannot run), a shape frozen by tracing (1 vs many scenes, nodes, edges, slots), an input of the
+batch missing from a graph, a reused pass-2 encoding put in the wrong place, a stale file accepted.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from stgnit_ros.config import LEGACY_MODEL, ModelConfig, StgnitConfig
+from stgnit_ros.core.inference import BackendUnavailable, load_network, onnx_paths
+from stgnit_ros.core.model import STGNIT
+from stgnit_ros.core.obstacles import ObstacleNodes
+from stgnit_ros.core.predictor import TwoPassPredictor, save_checkpoint
+from stgnit_ros.learn.export import example_scenes, export_checkpoint
+from test.conftest import walking_scene
+
+VARIANTS = {
+    "default": {"edge_radius": 4.0, "obstacle_edge_radius": 2.0, "edge_radius_min_pedestrians": 24, "guess_mode": 1,
+                "velocity_prior": True},
+    "agent_frame_anchors": {"agent_frame": True, "anchors": True, "anchor_learned": True, "anchor_turn": True,
+                            "edge_radius": 4.0, "obstacle_edge_radius": 2.0},
+    "first_network": {**LEGACY_MODEL, "edge_radius": 3.0},
+}
+
+
+def _perturb(model: STGNIT, seed: int) -> None:
+    """Random weights everywhere (the anchored head starts at zero otherwise)."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(torch.randn(p.shape, generator=gen) * 0.1)
+
+
+@pytest.fixture(scope="module", params=list(VARIANTS))
+def exported(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    cfg = StgnitConfig(model=ModelConfig(**VARIANTS[request.param]))
+    torch.manual_seed(0)
+    model = STGNIT(cfg.model)
+    _perturb(model, 1)
+    path = tmp_path_factory.mktemp(f"onnx_{request.param}") / f"net_{request.param}.pt"
+    save_checkpoint(path, model, cfg)
+    result = export_checkpoint(path)
+    assert result.max_abs_diff < 1e-5
+    return path, request.param
+
+
+def _scenes() -> list[tuple[str, np.ndarray]]:
+    out = []
+    for n, gap in ((1, 0.0), (2, 0.3), (9, 0.3), (40, 0.2), (300, 0.2)):
+        hist, _ = walking_scene(n, seed=n, gap_prob=gap)
+        out.append((f"{n} pedestrians, gaps {gap}", hist))
+    far, _ = walking_scene(30, seed=5, gap_prob=0.1)
+    lattice = np.stack(np.meshgrid(np.arange(6), np.arange(5)), axis=-1).reshape(-1, 2) * 10.0 - 25.0
+    far = far - far[-1:] + lattice[None]  # 10 m apart at t0: with the radius, few edges or none
+    out.append(("30 far apart", far))
+    return out
+
+
+def _compare(a, b, what: str) -> None:
+    assert np.array_equal(a.predicted, b.predicted), what
+    assert np.array_equal(np.isnan(a.paths), np.isnan(b.paths)), what
+    np.testing.assert_allclose(a.paths, b.paths, atol=1e-5, rtol=0, err_msg=what)
+    np.testing.assert_allclose(a.first_pass, b.first_pass, atol=1e-5, rtol=0, err_msg=what)
+    np.testing.assert_allclose(a.probabilities, b.probabilities, atol=1e-5, rtol=0, err_msg=what)
+    np.testing.assert_allclose(a.obstacles, b.obstacles, atol=1e-5, rtol=0, err_msg=what)
+
+
+def test_onnx_runtime_equals_torch_on_random_scenes(exported: tuple[Path, str]) -> None:
+    path, variant = exported
+    torch_pred = TwoPassPredictor.load(path, backend="torch", threads=1)
+    onnx_pred = TwoPassPredictor.load(path, backend="onnxruntime")
+    assert onnx_pred.backend == "onnxruntime" and torch_pred.backend == "torch"
+    _, grid = example_scenes(seed=3)
+    nodes = ObstacleNodes(grid, torch_pred.config.obstacles)
+    used_obstacles = 0
+    for what, hist in _scenes():
+        for g in (None, nodes):
+            a, b = torch_pred.predict(hist, g), onnx_pred.predict(hist, g)
+            _compare(a, b, f"{variant}: {what}, map {g is not None}")
+            used_obstacles += len(a.obstacles)
+    assert used_obstacles > 0  # the second pass ran
+    # Many scenes of different sizes in one batch (padding, reuse across scenes).
+    hists = [h for _, h in _scenes()[:4]]
+    for a, b in zip(torch_pred.predict_many(hists, [nodes] * 4), onnx_pred.predict_many(hists, [nodes] * 4)):
+        _compare(a, b, f"{variant}: batch of 4")
+
+
+def test_empty_edge_sets_run(exported: tuple[Path, str]) -> None:
+    """Fully connected off, a radius no pair meets: every stage gets no edge and the graphs still run."""
+    path, variant = exported
+    torch_pred = TwoPassPredictor.load(path, backend="torch", threads=1)
+    onnx_pred = TwoPassPredictor.load(path, backend="onnxruntime")
+    for p in (torch_pred, onnx_pred):
+        p.config = replace(p.config, model=replace(p.config.model, edge_radius=1e-3, obstacle_edge_radius=1e-3,
+                                                   edge_radius_min_pedestrians=0))
+    hist, _ = walking_scene(12, seed=2, gap_prob=0.2)
+    _, grid = example_scenes(seed=4)
+    nodes = ObstacleNodes(grid, torch_pred.config.obstacles)
+    for g in (None, nodes):
+        _compare(torch_pred.predict(hist, g), onnx_pred.predict(hist, g), f"{variant}: no edges, map {g is not None}")
+
+
+def test_sidecar_names_every_input_and_the_config(exported: tuple[Path, str]) -> None:
+    path, _ = exported
+    meta = json.loads(onnx_paths(path)["config"].read_text())
+    assert StgnitConfig.from_dict(meta["config"]) == TwoPassPredictor.load(path).config
+    decode_inputs = meta["stages"]["decode"]["inputs"]
+    for name in ("features", "codes", "node_mask", "nodes", "hidden", "edges", "edge_slot", "sender", "slot_mask", "rows"):
+        assert name in decode_inputs
+    assert decode_inputs["features"]["shape"] == ["B", 8, "N", 4]
+    assert meta["stages"]["edges"]["inputs"]["pairs"]["shape"] == ["P", 3]
+
+
+def test_stale_or_missing_files_are_refused(exported: tuple[Path, str], tmp_path: Path) -> None:
+    path, _ = exported
+    copy = tmp_path / path.name
+    shutil.copy(path, copy)
+    with pytest.raises(BackendUnavailable, match="stgnit-export"):
+        load_network(copy, "onnxruntime")  # no exported files beside it
+    for p in onnx_paths(path).values():
+        shutil.copy(p, tmp_path / p.name)
+    load_network(copy, "onnxruntime")
+    ckpt = torch.load(copy, weights_only=False)
+    ckpt["meta"] = {"retrained": True}
+    torch.save(ckpt, copy)  # other weights file, same exported files
+    with pytest.raises(BackendUnavailable, match="other weights"):
+        load_network(copy, "onnxruntime")
+    with pytest.raises(ValueError, match="backend must be one of"):
+        load_network(copy, "tensorrt")
