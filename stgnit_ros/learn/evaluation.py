@@ -7,17 +7,18 @@ and the Markdown tables; :func:`run_evaluation` does both for several scenes and
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from stgnit_ros.core.baselines import cvm, cvm_fan, fit_fan_angle
+from stgnit_ros.core.baselines import cvm, cvm_fan, fit_fan_angle, lscv, lscv_fan, stopped_paths
 from stgnit_ros.core.history import complete_condition
 from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
 from stgnit_ros.core.obstacles import ObstacleNodes
@@ -27,8 +28,39 @@ from stgnit_ros.data.eth_ucy import CONDITIONS, SCENES, Window, load_split, load
 #: The simulated test scenes (``--dataset sim``): ``stgnit_sim.pt`` if shipped, else the default ``stgnit_all.pt``.
 SIM_SCENE = "sim"
 SCENE_ORDER = [*SCENES, SIM_SCENE]
-MODELS = ("stgnit", "cvm", "cvm3", "stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu", "stgnit_no_stop")
+MODELS = ("stgnit", "cvm", "cvm3", "cvm3_stop", "lscv", "lscv3", "stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu", "stgnit_no_stop")
+#: The baselines: constant velocity (CVM, CVM-3), CVM-3 through the stop layer on scenes with a map (equal to CVM-3
+#: elsewhere), and the least-squares line through the last 4 observed steps (LSCV, LSCV-3 with CVM-3's angle).
+BASELINES = ("cvm", "cvm3", "cvm3_stop", "lscv", "lscv3")
 ABLATION_CONDITIONS = ("f", "p")
+#: A tracker's jitter: ``p`` with Gaussian noise of ``JITTER_SIGMA`` metres on every observed history position
+#: (seeded by the window, futures untouched).
+JITTER_CONDITION = "p+jitter"
+JITTER_SIGMA = 0.05
+EVAL_CONDITIONS = (*CONDITIONS, JITTER_CONDITION)
+
+
+def jittered(w: Window, sigma: float = JITTER_SIGMA) -> Window:
+    """Window ``w`` with Gaussian noise of ``sigma`` metres on every observed history position; the noise is seeded
+    by the window (recording and start step), so every run and every model sees the same; the future is untouched."""
+    seed = int.from_bytes(hashlib.sha256(f"{w.recording}:{w.start}".encode()).digest()[:8], "little")
+    noise = np.random.default_rng(seed).normal(0.0, sigma, w.history.shape)
+    return replace(w, history=w.history + noise)  # NaN gaps stay NaN
+
+
+def condition_windows(rec: Any, cond: str) -> list[Window]:
+    """Every window of recording ``rec`` under condition ``cond`` (``shared/protocol.md``'s three, or
+    :data:`JITTER_CONDITION`: the ``p`` windows with their histories jittered)."""
+    if cond == JITTER_CONDITION:
+        return [jittered(w) for w in windows(rec, "p")]
+    return windows(rec, cond)
+
+
+def baseline_paths(w: Window, angle: float) -> dict[str, np.ndarray]:
+    """``{baseline: [K, T_pred, N, 2]}`` of :data:`BASELINES` on window ``w`` (``angle``: CVM-3's, radians)."""
+    fan = cvm_fan(w.history, angle)
+    return {"cvm": cvm(w.history), "cvm3": fan, "cvm3_stop": stopped_paths(fan, w.history, w.grid),
+            "lscv": lscv(w.history), "lscv3": lscv_fan(w.history, angle)}
 @dataclass
 class SceneTally:
     """Per (model, condition) error tallies and obstacle shares of one scene."""
@@ -136,14 +168,14 @@ def evaluate_scene(
         if path.exists():
             predictors[model] = TwoPassPredictor.load(path)
     figure_case: dict[str, Any] = {"score": -1}
-    for cond in CONDITIONS:
-        ws = [w for r in recs for w in windows(r, cond)]
+    for cond in EVAL_CONDITIONS:
+        ws = [w for r in recs for w in condition_windows(r, cond)]
         if max_windows is not None:
             ws = ws[:max_windows]
         desc = f"{scene} {cond}"
         for w in tqdm(ws, desc=f"{desc} baselines", disable=not progress, leave=False):
-            score_window(tally, "cvm", cond, w, cvm(w.history))
-            score_window(tally, "cvm3", cond, w, cvm_fan(w.history, angle))
+            for name, paths in baseline_paths(w, angle).items():
+                score_window(tally, name, cond, w, paths)
             ground_truth_inside(tally, cond, w)
         for model, predictor in predictors.items():
             if model != "stgnit" and cond not in ABLATION_CONDITIONS:

@@ -7,12 +7,25 @@ from typing import Any
 import numpy as np
 
 from stgnit_ros.data.eth_ucy import CONDITIONS, SCENES
-from stgnit_ros.learn.evaluation import ABLATION_CONDITIONS, MODELS, SCENE_ORDER, SIM_SCENE, SceneTally
+from stgnit_ros.learn.evaluation import (
+    ABLATION_CONDITIONS,
+    BASELINES,
+    EVAL_CONDITIONS,
+    JITTER_CONDITION,
+    JITTER_SIGMA,
+    MODELS,
+    SCENE_ORDER,
+    SIM_SCENE,
+    SceneTally,
+)
 
 LABELS = {
     "stgnit": "STGN-IT",
     "cvm": "CVM",
     "cvm3": "CVM-3",
+    "cvm3_stop": "CVM-3 through the stop layer",
+    "lscv": "LSCV (least-squares line, last 4 steps)",
+    "lscv3": "LSCV-3",
     "stgnit_wo_obs": "STGN-IT w/o obstacle nodes",
     "stgnit_wo_code": "STGN-IT w/o observation codes",
     "stgnit_wo_clu": "STGN-IT w/o clustering",
@@ -36,7 +49,7 @@ def build_results(tallies: dict[str, SceneTally]) -> dict[str, Any]:
     """The ``results.json`` structure, with scene ``avg`` = plain mean of five scenes."""
     res: dict[str, Any] = {"models": {}, "inside_obstacles": {}, "incomplete": {}}
     for model in MODELS:
-        for cond in CONDITIONS:
+        for cond in EVAL_CONDITIONS:
             per: dict[str, Any] = {}
             for scene, t in tallies.items():
                 tl = t.errors.get(model, {}).get(cond)
@@ -93,6 +106,11 @@ SIM_INSIDE_GOAL = 0.001  # simulated test scenes: <= 0.1 % of predicted points i
 SIM_CVM3_GOAL = 0.85  # simulated test scenes: minADE_3 <= this x CVM-3's
 
 
+JITTER_LSCV3_GOAL = 0.85  # p+jitter: minADE_3 <= this x LSCV-3's
+JITTER_LSCV_GOAL = 0.92  # p+jitter: ADE_1 <= this x LSCV's
+CVM3_STOP_GOAL = 0.80  # eth, hotel p: the full pipeline's minADE_3 <= this x CVM-3 through the same stop layer
+
+
 def goal_rows(res: dict[str, Any]) -> list[tuple[str, str, bool]]:
     """``(goal, measured, met)`` for every goal that the results allow to check."""
     rows: list[tuple[str, str, bool]] = []
@@ -111,6 +129,18 @@ def goal_rows(res: dict[str, Any]) -> list[tuple[str, str, bool]]:
             ra, rf = a["ade1"] / cv["ade1"], a["fde1"] / cv["fde1"]
             rows.append((f"`{cond}` top mode ADE_1 and FDE_1 <= {TOP1_OVER_CV_GOAL:.2f} x CVM", f"{ra:.3f} x / {rf:.3f} x",
                          ra <= TOP1_OVER_CV_GOAL and rf <= TOP1_OVER_CV_GOAL))
+    a, l3, l1 = cell("stgnit_no_stop" if cell("stgnit_no_stop", JITTER_CONDITION) else "stgnit", JITTER_CONDITION), \
+        cell("lscv3", JITTER_CONDITION), cell("lscv", JITTER_CONDITION)
+    if a and l3 and l1 and "ade1" in a:
+        ra, r1 = a["ade"] / l3["ade"], a["ade1"] / l1["ade1"]
+        rows.append((f"`{JITTER_CONDITION}` minADE_3 <= {JITTER_LSCV3_GOAL:.2f} x LSCV-3 and ADE_1 <= {JITTER_LSCV_GOAL:.2f} x LSCV",
+                     f"{ra:.3f} x / {r1:.3f} x", ra <= JITTER_LSCV3_GOAL and r1 <= JITTER_LSCV_GOAL))
+    for scene in ("eth", "hotel"):
+        full, stop = cell("stgnit", "p", scene), cell("cvm3_stop", "p", scene)
+        if full and stop:
+            r = full["ade"] / stop["ade"]
+            rows.append((f"{scene} `p`: full pipeline minADE_3 <= {CVM3_STOP_GOAL:.2f} x CVM-3 through the stop layer", f"{r:.3f} x",
+                         r <= CVM3_STOP_GOAL))
     f, pc = cell("stgnit", "f"), cell("stgnit", "p-c")
     if f and pc:
         r = pc["ade"] / f["ade"]
@@ -160,10 +190,16 @@ def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
         "`p-c` as `p` after the hash removal of 10 % of observations. One STGN-IT model per test scene, "
         "trained in pad mode, serves all three conditions."
     )
-    lines += ["", "## Table 1", "", "| scene | model | f | p | p-c |", "|---|---|---|---|---|"]
+    header = ["| scene | model | " + " | ".join(EVAL_CONDITIONS) + " |", "|---|---|" + "---|" * len(EVAL_CONDITIONS)]
+    lines += ["", "## Table 1", "", f"`{JITTER_CONDITION}`: the `p` windows with Gaussian noise of {100 * JITTER_SIGMA:.0f} cm on every "
+              "observed history position (seeded by the window; futures untouched). Baselines: CVM-3 through the stop layer "
+              "(`cvm3_stop`, scenes with a map; CVM-3 elsewhere), LSCV: a least-squares line through the last 4 observed "
+              "steps from its fitted t0 position, LSCV-3 its fan with CVM-3's angle.", "", *header]
     for scene in scenes:
-        for model in ("stgnit", "cvm", "cvm3"):
-            cells = [_fmt(res["models"].get(model, {}).get(c, {}).get(scene)) for c in CONDITIONS]
+        for model in ("stgnit", "stgnit_no_stop", *BASELINES):
+            cells = [_fmt(res["models"].get(model, {}).get(c, {}).get(scene)) for c in EVAL_CONDITIONS]
+            if model == "stgnit_no_stop" and all(c == "n/a" for c in cells):
+                continue
             lines.append(f"| {scene} | {LABELS[model]} | " + " | ".join(cells) + " |")
     inc = res.get("incomplete", {})
     if inc:
@@ -180,12 +216,11 @@ def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
         "K = 1: STGN-IT's first published path (the single guess, `guess_mode`, with the shipped weights; "
         "for a model without one the most likely mode), CVM's path, CVM-3's first path (= CVM).",
         "",
-        "| scene | model | f | p | p-c |",
-        "|---|---|---|---|---|",
+        *header,
     ]
     for scene in scenes:
-        for model in ("stgnit", "cvm"):
-            cells = [_fmt_k1(res["models"].get(model, {}).get(c, {}).get(scene)) for c in CONDITIONS]
+        for model in ("stgnit", "cvm", "lscv"):
+            cells = [_fmt_k1(res["models"].get(model, {}).get(c, {}).get(scene)) for c in EVAL_CONDITIONS]
             lines.append(f"| {scene} | {LABELS[model]} K=1 | " + " | ".join(cells) + " |")
     rel = res.get("reliability", {}).get("stgnit", {})
     if rel:

@@ -71,7 +71,14 @@ def test_train_then_eval_on_a_subset(data_root, tmp_path, capsys):
         assert sum(r["n"] for r in rows) == res["models"]["stgnit"][cond]["hotel"]["n"]
         assert all(r["lo"] <= r["mean_probability"] < r["hi"] + 1e-9 and 0 <= r["top_is_best"] <= 1 for r in rows)
         assert all(r["mean_probability"] >= 1 / 3 - 1e-6 for r in rows)  # the top mode of three
-    assert set(res["models"]["stgnit_wo_obs"]) == {"f", "p", "p-c"}
+    assert set(res["models"]["stgnit_wo_obs"]) == {"f", "p", "p-c", "p+jitter"}
+    # The stronger baselines in every condition; the jittered histories make constant velocity worse than the plain p
+    # windows and the least-squares fan better than constant velocity's (the same windows, futures untouched).
+    for model in ("cvm3_stop", "lscv", "lscv3"):
+        assert {"f", "p", "p-c", "p+jitter"} <= set(res["models"][model])
+    jit, plain = res["models"]["cvm"]["p+jitter"]["hotel"], res["models"]["cvm"]["p"]["hotel"]
+    assert jit["n"] == plain["n"] and jit["ade"] > plain["ade"]
+    assert res["models"]["lscv3"]["p+jitter"]["hotel"]["ade"] < res["models"]["cvm3"]["p+jitter"]["hotel"]["ade"]
     assert "ground_truth" in res["inside_obstacles"]["hotel"]
     assert (tmp_path / "eval" / "hotel.png").stat().st_size > 10_000
     torch.set_num_threads(1)
