@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from stgnit_ros.core.inference import onnx_paths, sha256
 from stgnit_ros.core.obstacles import ObstacleNodes
 from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.weights import default_model_path, weights_dir
@@ -98,14 +99,14 @@ def stored() -> dict:
     return data
 
 
-def _check(stored: dict, subset_name: str, subset: list) -> None:
+def _check(stored: dict, subset_name: str, subset: list, backend: str = "torch") -> None:
     for path in CHECKPOINTS:
         want = stored[path.name].get(subset_name)
         assert want is not None, f"{path.name}: no stored '{subset_name}' figures: {RERUN}"
-        got = fixture.figures(TwoPassPredictor.load(path), subset)
+        got = fixture.figures(TwoPassPredictor.load(path, backend=backend), subset)
         assert got["n"] == want["n"], path.name
         for key in ("min_ade_3", "ade_1"):
-            assert abs(got[key] - want[key]) <= 1e-4, f"{path.name} {subset_name} {key}: {got[key]:.6f} vs stored {want[key]:.6f}"
+            assert abs(got[key] - want[key]) <= 1e-4, f"{path.name} {subset_name} {key} ({backend}): {got[key]:.6f} vs {want[key]:.6f}"
 
 
 def test_synthetic_subset_reproduces_the_stored_figures(stored: dict) -> None:
@@ -117,3 +118,29 @@ def test_eth_ucy_subset_reproduces_the_stored_figures(stored: dict) -> None:
     if not fixture.has_eth_ucy(root):
         pytest.skip(f"ETH/UCY data not found under {root} (set STGNIT_DATA_ROOT or provide ../shared/data)")
     _check(stored, "eth_ucy", fixture.eth_ucy_subset(root))
+
+
+EXPORT = "rerun `.venv/bin/stgnit-export --all` after changing the weights (and commit stgnit_ros/weights/*.onnx*)"
+
+
+@pytest.mark.parametrize("path", CHECKPOINTS, ids=[p.stem for p in CHECKPOINTS])
+def test_each_checkpoint_ships_its_onnx_export(path: Path) -> None:
+    """The node's default backend runs the exported graphs: each checkpoint has them, exported from these weights,
+    and ONNX Runtime predicts what torch predicts (1e-5 m, 1e-5 in probability), with and without a map."""
+    files = onnx_paths(path)
+    assert all(p.is_file() for p in files.values()), f"{path.name}: exported files missing: {EXPORT}"
+    meta = json.loads(files["config"].read_text())
+    assert meta["checkpoint_sha256"] == sha256(path), f"{path.name} changed since its export: {EXPORT}"
+    torch_pred, onnx_pred = TwoPassPredictor.load(path), TwoPassPredictor.load(path, backend="onnxruntime")
+    assert onnx_pred.config == torch_pred.config
+    hist, _ = walking_scene(9, seed=12, gap_prob=0.3)
+    window = fixture.synthetic_subset(2)[1]  # one with a map
+    nodes = ObstacleNodes(window.grid, torch_pred.config.obstacles)
+    for args in ((hist,), (window.history, nodes)):
+        a, b = torch_pred.predict(*args), onnx_pred.predict(*args)
+        np.testing.assert_allclose(a.paths, b.paths, atol=1e-5, rtol=0)
+        np.testing.assert_allclose(a.probabilities, b.probabilities, atol=1e-5, rtol=0)
+
+
+def test_synthetic_subset_reproduces_the_stored_figures_with_onnx_runtime(stored: dict) -> None:
+    _check(stored, "synthetic", fixture.synthetic_subset(), backend="onnxruntime")
