@@ -222,6 +222,30 @@ def block_speed(repo: Path) -> list[str]:
     return lines
 
 
+def block_flood(repo: Path) -> list[str]:
+    """``stgnit-bench flood``: real walkers beside a flood of junk markers, one row per cap setting."""
+    rel = "docs/results/bench/v2/flood.json"
+    d = load_json(repo, rel)
+    head = dict(line.split(": ", 1) for line in d["header"] if ": " in line)
+    lines = [
+        source_line(rel) + f" `stgnit-bench flood` on {head.get('machine', '?')}, {head.get('date', '?')}"
+        + (" (other processes were using the CPU: pessimistic)" if "BUSY" in " ".join(d["header"]) else "") + ".",
+        "",
+        "| `max_tracks` | `max_predicted_tracks` | junk markers per message, Hz | tick p50 / p99 ms | ticks over the period "
+        "| the real walkers | refused / evicted / fallback |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in d["rows"]:
+        dr = r["dropped"]
+        lines.append(
+            f"| {r['max_tracks']} | {r['max_predicted_tracks']} | {r['junk_per_message']}, {r['junk_hz']:g} "
+            f"| {r['tick_p50_ms']:.1f} / {r['tick_p99_ms']:.1f} | {r['ticks_over_period']} of {r['ticks']} "
+            f"| {r['walkers_all_predicted']} | {dr.get('refused_new_track', 0):,} / {dr.get('evicted_max_tracks', 0):,} "
+            f"/ {dr.get('over_max_fallback', 0):,} |"
+        )
+    return lines
+
+
 # --- training recipe ------------------------------------------------------------------------------
 
 
@@ -354,6 +378,7 @@ BLOCKS: dict[str, Callable[..., list[str]]] = {
     "bundled-bags": block_bundled_bags,
     "demo-replay": block_demo_replay,
     "table": block_table,
+    "flood": block_flood,
 }
 
 
