@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from stgnit_ros.config import STEP_S
+from stgnit_ros.core.inference import BACKENDS
 from stgnit_ros.core.tracks import ALL_NAMESPACES, HISTORY_SAMPLING
 
 
@@ -30,7 +31,9 @@ class ServiceConfig:
 
     rate_hz: float = _param(2.5, "prediction rate (Hz); each tick predicts with the 0.4 s steps that end at it", 0.1, 10.0)
     model_path: str = _param("", "checkpoint to load; empty = the shipped weights stgnit_ros/weights/stgnit_all.pt")
-    device: str = _param("cpu", "torch device, e.g. cpu or cuda")
+    backend: str = _param("onnxruntime", "network backend: 'onnxruntime' (the exported graphs beside the checkpoint, no torch) "
+                          "or 'torch' (the checkpoint itself; needs the training requirements)")
+    device: str = _param("cpu", "torch device, e.g. cpu or cuda (backend torch; ONNX Runtime runs on the CPU)")
     num_modes: int = _param(3, "predicted modes published per track (at most the model's modes)", 1, 20)
     obstacle_distance: float = _param(0.8, "occupied cells within this distance (m) of a first-pass path become obstacle nodes", 0.0, 10.0)
     max_obstacle_nodes: int = _param(48, "cap on obstacle nodes per prediction, nearest first", 0, 1000)
@@ -43,7 +46,7 @@ class ServiceConfig:
         "a namespace holding more than its share, never established tracks (the rest is refused, counted)", 1, 100000,
     )
     track_namespaces: list[str] = _param([ALL_NAMESPACES], "marker namespaces that carry pedestrians; '*' = all")
-    torch_threads: int = _param(1, "torch CPU threads", 1, 64)
+    inference_threads: int = _param(1, "CPU threads of the network backend (a robot's cores are shared: docs/speed.md)", 1, 64)
     tick_delay_s: float = _param(0.1, "ticks predict with the steps that ended this long (s) before them: late detections count", 0.0, 0.4)
     edge_radius: float = _param(
         4.0, "m: in crowded scenes, pairs farther apart than this at every step both are seen get no edge (cost linear "
@@ -132,6 +135,8 @@ class ServiceConfig:
             raise ValueError(f"global_frame = {self.global_frame!r}: give a tf2 frame name such as 'map' or 'odom' (no leading '/')")
         if self.history_sampling not in HISTORY_SAMPLING:
             raise ValueError(f"history_sampling = {self.history_sampling!r} is not one of {list(HISTORY_SAMPLING)}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend = {self.backend!r} is not one of {list(BACKENDS)}")
         if self.cloud_modes not in self.CLOUD_MODES:
             raise ValueError(f"cloud_modes = {self.cloud_modes!r} is not one of {list(self.CLOUD_MODES)}")
 

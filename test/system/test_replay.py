@@ -202,7 +202,7 @@ def test_cli_writes_bag_json_and_png(written_bag: Path, small_checkpoint: Path, 
         assert {c.topic for c in reader.connections} == {"/predicted_paths", "/predicted_points", "/diagnostics"}
         times = [t for _, t, _ in reader.messages()]
     assert times == sorted(times)
-    assert main([str(written_bag), "--model-path", str(tmp_path / "missing.pt")]) == 1
+    assert main([str(written_bag), "--model-path", str(tmp_path / "missing.pt")]) == 2
     assert "does not exist" in capsys.readouterr().err
 
 
@@ -222,9 +222,10 @@ def test_replay_without_map_or_truth(tmp_path: Path, small_checkpoint: Path) -> 
     result = replay(tmp_path / "bare", ServiceConfig(model_path=str(small_checkpoint), global_frame="odom"))
     assert result.ground_truth is None and result.grid is None and result.predictions > 0
     assert all(t.first_pass_only and t.frame_id == "odom" for t in result.ticks)
-    # in another global_frame, with no tf in a replay, every detection is counted, none predicted
+    # in another global_frame, with no /tf in the bag, every detection is counted, none predicted
     elsewhere = replay(tmp_path / "bare", ServiceConfig(model_path=str(small_checkpoint)))
-    assert elsewhere.predictions == 0 and elsewhere.dropped["frame_not_global"] == sum(len(s.ids) for s in tracks)
+    assert elsewhere.predictions == 0 and elsewhere.dropped["no_transform"] == sum(len(s.ids) for s in tracks)
+    assert elsewhere.tf_misses == {"unknown_frame": sum(1 for s in tracks if len(s.ids))}
     assert all(t.frame_id == "map" for t in elsewhere.ticks)
     with pytest.raises(ValueError, match="no /people messages"):
         replay(tmp_path / "bare", ServiceConfig(model_path=str(small_checkpoint)), tracks_topic="/people")
