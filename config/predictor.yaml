@@ -12,6 +12,7 @@
   ros__parameters:
     rate_hz: 2.5                # prediction rate; the period should be a whole number of 0.4 s steps (2.5, 1.25, 0.8333...)
     model_path: ""              # checkpoint; empty = the shipped weights stgnit_ros/weights/stgnit_all.pt
+    backend: "onnxruntime"      # onnxruntime (the exported graphs beside the checkpoint, no torch) or torch (needs requirements-train.txt)
     device: "cpu"               # torch device (cpu, cuda)
     num_modes: 3                # [dynamic] modes published per track (at most the model's 3), mode 0 first (the single guess with the shipped weights)
     obstacle_distance: 0.8      # [dynamic] m: occupied cells this close to a first-pass path become obstacle nodes
@@ -22,7 +23,7 @@
     stale_timeout_s: 3.2        # [dynamic] tracks unseen this long are forgotten
     max_tracks: 500             # tracks held at most; when full, new tracks replace unconfirmed ones, never established ones
     track_namespaces: ["*"]     # [dynamic] marker namespaces that carry pedestrians; "*" = all
-    torch_threads: 1            # torch CPU threads
+    inference_threads: 1        # CPU threads of the network backend (the robot's cores are shared: docs/speed.md)
     tick_delay_s: 0.1           # [dynamic] a tick predicts with the steps that ended this long before it (late detections still count)
     edge_radius: 4.0            # [dynamic] m: in crowded scenes, pairs farther apart than this at every step both are seen get no edge; 0 = none (docs/speed.md)
     obstacle_edge_radius: 2.0   # [dynamic] m: the same for pedestrian-obstacle pairs; 0 = as edge_radius

@@ -35,7 +35,7 @@ def flood_row(model_path: Path, max_tracks: int, cap: int, junk: int, junk_hz: f
     from stgnit_ros.ros.messages import track_markers_message
 
     torch.set_num_threads(threads)
-    config = ServiceConfig(model_path=str(model_path), torch_threads=threads, max_tracks=max_tracks, max_predicted_tracks=cap)
+    config = ServiceConfig(model_path=str(model_path), inference_threads=threads, max_tracks=max_tracks, max_predicted_tracks=cap)
     service = PredictionService.from_config(config, log=lambda level, text: None)
     callbacks = PredictorCallbacks(service)
     rng = np.random.default_rng(seed)

@@ -78,7 +78,7 @@ def make_service(model: str, model_path: Path, threads: int, radius: tuple[float
 
     ``radius``: edge radii (pedestrians, obstacles) applied from ``min_tracks`` tracks on; None = the node's defaults.
     """
-    config = ServiceConfig(model_path=str(model_path), torch_threads=threads, use_obstacles=model == "stgnit")
+    config = ServiceConfig(model_path=str(model_path), inference_threads=threads, use_obstacles=model == "stgnit")
     if radius is not None:
         config = replace(config, edge_radius=radius[0], obstacle_edge_radius=radius[1], edge_radius_min_tracks=min_tracks)
     if model == "cvm":

@@ -84,7 +84,7 @@ class SceneGraph:
             positions (gap-aware, 0 for obstacles and single observations).
         origin: ``[2]`` world position subtracted from every coordinate.
         future: ``[T_pred, N, 2]`` relative ground truth (NaN where unknown) or None.
-        fit_position: ``[N, 2]`` fitted t0 position (``core/motion.py``, every observed step;
+        fit_position: ``[N, 2]`` fitted t0 position (``core/motion.py``, the last ``MOTION_FIT_STEPS`` observed steps;
             an obstacle's own position), relative to ``origin``: the agent frame's origin and the anchors' start.
         fit_velocity: ``[N, 2]`` fitted displacement per step (0 for obstacles).
         fit_turn: ``[N]`` fitted turn rate (radians per step); fit_lag: ``[N]`` its lag (steps).
@@ -109,6 +109,12 @@ class SceneGraph:
     @property
     def num_nodes(self) -> int:
         return self.features.shape[1]
+
+
+#: Observed steps (each track's most recent) that the fitted motion of the frames and anchors uses: on ETH/UCY a line
+#: through the last 4 is better than one through all 8 (minADE_3 of its fan 0.45 against 0.54 m on hotel's validation
+#: windows, 0.52 against 0.56 with 5 cm jitter; docs/results/diag/v3_screen.md).
+MOTION_FIT_STEPS = 4
 
 
 def scene_origin(history: np.ndarray) -> np.ndarray:
@@ -163,7 +169,7 @@ def build_scene(
     is_obstacle[n_ped:] = True
     pred = np.zeros(n_ped + n_obs, dtype=bool)
     pred[:n_ped] = predict
-    fit = fit_motion(rel[:, :n_ped], turn=True)
+    fit = fit_motion(rel[:, :n_ped], last_observed=MOTION_FIT_STEPS, turn=True)
     fit_pos = np.nan_to_num(np.concatenate([fit.position, rel[-1, n_ped:]], axis=0))
     fit_vel = np.concatenate([fit.velocity, np.zeros((n_obs, 2))], axis=0)
     fit.velocity = fit_vel

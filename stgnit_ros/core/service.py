@@ -83,6 +83,7 @@ from stgnit_ros.config import T_OBS, T_PRED
 from stgnit_ros.core.fallback import STATIONARY, fallback_paths
 from stgnit_ros.core.health import LATENCY_WINDOW, WARN_THROTTLE_S, Counters, Health, LogFn, python_log
 from stgnit_ros.core.history import complete_condition, last_observed, observed_mask, prediction_condition
+from stgnit_ros.core.inference import BackendUnavailable
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.predictor import Prediction, TwoPassPredictor
 from stgnit_ros.core.scenes import spatial_groups
@@ -301,16 +302,16 @@ class PredictionService:
 
     @classmethod
     def from_config(cls, config: ServiceConfig, log: LogFn | None = None) -> PredictionService:
-        """Load the model named by ``config`` (clear error if it does not exist)."""
-        import torch
-
+        """Load the model named by ``config`` and run it by ``config.backend`` (clear error if it does not exist
+        or the backend is unavailable: :class:`core.inference.BackendUnavailable`)."""
         path = config.resolved_model_path()
         if not path.is_file():
             hint = "" if config.model_path else " (the shipped weights are missing: train them, or set model_path)"
             raise FileNotFoundError(f"model_path {str(path)!r} does not exist{hint}")
-        torch.set_num_threads(config.torch_threads)
         try:
-            predictor = TwoPassPredictor.load(path, config.device)
+            predictor = TwoPassPredictor.load(path, config.device, backend=config.backend, threads=config.inference_threads)
+        except BackendUnavailable:
+            raise
         except (RuntimeError, AssertionError) as exc:  # bad device or file
             raise RuntimeError(f"cannot load {path} on device {config.device!r}: {exc}") from exc
         service = cls(config, predictor, log)

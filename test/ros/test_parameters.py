@@ -101,7 +101,7 @@ def test_tunables_are_dynamic_and_the_rest_read_only(small_checkpoint: Path) -> 
         tunable = ServiceConfig.RUNTIME_TUNABLE
         for name in ("num_modes", "use_obstacles", "obstacle_distance", "stale_timeout_s", "track_namespaces"):
             assert name in tunable
-        for name in ("model_path", "device", "rate_hz", "torch_threads", "max_tracks", "autostart"):
+        for name in ("model_path", "device", "rate_hz", "inference_threads", "backend", "max_tracks", "autostart"):
             (desc,) = predictor.describe_parameters([name])
             assert desc.read_only, name
         for name in tunable:

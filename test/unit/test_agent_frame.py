@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from stgnit_ros.config import ModelConfig
-from stgnit_ros.core.graph import GraphBatch, build_scene, collate
+from stgnit_ros.core.graph import MOTION_FIT_STEPS, GraphBatch, build_scene, collate
 from stgnit_ros.core.history import prediction_condition
 from stgnit_ros.core.model import STGNIT
 from stgnit_ros.core.motion import extrapolate, fit_motion
@@ -117,7 +117,7 @@ def test_rotation_augmentation_keeps_the_agent_frame_network_equivariant(anchors
 @pytest.mark.parametrize("turn", [False, True])
 def test_anchored_modes_are_the_fitted_fan_when_the_residual_head_is_zero(agent_frame: bool, turn: bool) -> None:
     """With the residual head at its initialisation (zero) the network's modes are exactly the fitted fan:
-    least-squares constant velocity over the observed history from the fitted t0 position, turned by
+    least-squares constant velocity over the last observed steps from the fitted t0 position, turned by
     0 (the single guess's slot) and +-theta (and by the fitted turn rate with ``anchor_turn``), whatever the
     other weights. Catches an anchor from the last observation or the two-point velocity, a fan in the
     wrong slots, or a residual head that does not start at zero."""
@@ -128,7 +128,7 @@ def test_anchored_modes_are_the_fitted_fan_when_the_residual_head_is_zero(agent_
     hist, _ = _scene(seed=5)
     hist[2:6, 4] = hist[2:6, 4] + np.array([0.0, 0.3]) * np.arange(4)[:, None] ** 2 / 9  # a curving track
     got = _world_paths(model, hist, OBSTACLES)
-    fit = fit_motion(hist, turn=True)
+    fit = fit_motion(hist, last_observed=MOTION_FIT_STEPS, turn=True)
     theta = np.deg2rad(12.0)
     ok = prediction_condition(hist)
     assert abs(fit.turn[ok]).max() > 1e-3
