@@ -246,6 +246,41 @@ def block_flood(repo: Path) -> list[str]:
     return lines
 
 
+def radius_label(radius: list[float]) -> str:
+    tracks, obstacles = radius
+    if tracks == 0:
+        return "none"
+    return f"{tracks:g} m" if obstacles in (0, tracks) else f"{tracks:g} m / {obstacles:g} m"
+
+
+def block_edge_radius(repo: Path, prefix: str, *extra: str) -> list[str]:
+    """Change of minADE_3 against fully connected (%, ``f / p / p-c``) per radius and scene, from
+    ``docs/results/edge_radius/<prefix>_<scene>.json`` (``stgnit-bench radius``); ``extra`` files add rows."""
+    files = {sc: [f"docs/results/edge_radius/{prefix}_{sc}.json"] for sc in SCENES}
+    for rel in extra:
+        files[load_json(repo, rel)["scene"]].append(rel)
+    acc: dict[str, dict[tuple, dict[str, float]]] = {sc: {} for sc in SCENES}
+    for sc, rels in files.items():
+        for rel in rels:
+            for r in load_json(repo, rel)["accuracy"]:
+                acc[sc].setdefault(tuple(r["radius"]), {})[r["condition"]] = r["ade"]
+    radii = sorted({rad for sc in SCENES for rad in acc[sc] if rad[0] > 0}, key=lambda r: (-r[0], -(r[1] or r[0])))
+    lines = [
+        source_line(*(rel for sc in SCENES for rel in files[sc])),
+        "",
+        "| radius (tracks / obstacles) | " + " | ".join(SCENES) + " |",
+        "|---|" + "---|" * len(SCENES),
+        "| none: minADE_3 (m) | " + " | ".join(" / ".join(f"{acc[sc][(0.0, 0.0)][c]:.3f}" for c in CONDITIONS) for sc in SCENES) + " |",
+    ]
+    for rad in radii:
+        cells = []
+        for sc in SCENES:
+            row, base = acc[sc].get(rad), acc[sc][(0.0, 0.0)]
+            cells.append(" / ".join(f"{100 * (row[c] / base[c] - 1):+.1f}" for c in CONDITIONS) if row else "")
+        lines.append(f"| {radius_label(list(rad))} | " + " | ".join(cells) + " |")
+    return lines
+
+
 # --- training recipe ------------------------------------------------------------------------------
 
 
@@ -379,6 +414,7 @@ BLOCKS: dict[str, Callable[..., list[str]]] = {
     "demo-replay": block_demo_replay,
     "table": block_table,
     "flood": block_flood,
+    "edge-radius": block_edge_radius,
 }
 
 
