@@ -143,7 +143,7 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("tiny") / "tiny.pt"
     save_checkpoint(path, STGNIT(cfg), StgnitConfig(model=cfg))
-    return path
+    return with_onnx(path)
 
 
 @pytest.fixture(scope="session")
@@ -156,7 +156,15 @@ def small_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("model") / "random.pt"
     save_checkpoint(path, STGNIT(ModelConfig()), StgnitConfig(), {"note": "random init for tests"})
-    return path
+    return with_onnx(path)
+
+
+def with_onnx(checkpoint: Path) -> Path:
+    """``checkpoint`` with its ONNX export beside it (``stgnit-export``), so the node's default backend runs it."""
+    from stgnit_ros.learn.export import export_checkpoint
+
+    export_checkpoint(checkpoint, verify=False)
+    return checkpoint
 
 
 @pytest.fixture(scope="session")

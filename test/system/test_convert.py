@@ -10,6 +10,7 @@ import pytest
 
 from stgnit_ros.bags.convert import EPOCH_NS, STEP_NS, main
 from stgnit_ros.bags.io import CLOCK_TOPIC, MAP_TOPIC, TRACKS_GT_TOPIC, bag_grid, read_bag, track_steps
+from test.conftest import with_onnx
 from test.unit.test_stcrowd import SEQ1, WALL_X, WALL_Y, make_stcrowd_fixture
 
 
