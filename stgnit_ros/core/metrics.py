@@ -1,4 +1,4 @@
-"""Metrics per ``../shared/protocol.md``: minADE_K, minFDE_K, points in obstacles."""
+"""Metrics per ``docs/conditions.md``: minADE_K, minFDE_K, points in obstacles."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 Files are in the Social-GAN text format ``<frame_id> <ped_id> <x> <y>``; one
 grid step is 10 frame ids (see ``../shared/data/README.md``). Conditions
-``f``, ``p`` and ``p-c`` follow ``../shared/protocol.md``.
+``f``, ``p`` and ``p-c`` follow ``docs/conditions.md``.
 """
 
 from __future__ import annotations
