@@ -258,15 +258,15 @@ def _cmd_eth_ucy(args: argparse.Namespace) -> Conversion:
     from stgnit_ros.data.eth_ucy import MAP_OF_RECORDING, SCENES, load_map, read_recording
 
     if args.scene not in SCENES:
-        raise SystemExit(f"unknown scene {args.scene!r}; expected one of {sorted(SCENES)}")
+        raise ValueError(f"unknown scene {args.scene!r}; expected one of {sorted(SCENES)}")
     name = args.recording or SCENES[args.scene][0]
     if name not in SCENES[args.scene]:
-        raise SystemExit(f"recording {name!r} is not part of scene {args.scene} ({SCENES[args.scene]})")
+        raise ValueError(f"recording {name!r} is not part of scene {args.scene} ({SCENES[args.scene]})")
     path = args.data_root / "eth_ucy" / "all_data" / f"{name}.txt"
     if not path.is_file():
-        raise SystemExit(f"{path}: not found (is --data-root right?)")
+        raise FileNotFoundError(f"{path}: not found (is --data-root right?)")
     if args.start < 0 or (args.steps is not None and args.steps < 1):
-        raise SystemExit(f"--start must be >= 0 and --steps >= 1, got {args.start} and {args.steps}")
+        raise ValueError(f"--start must be >= 0 and --steps >= 1, got {args.start} and {args.steps}")
     rec = read_recording(path, name)
     positions = rec.positions[args.start :]
     if args.steps is not None:
@@ -274,7 +274,7 @@ def _cmd_eth_ucy(args: argparse.Namespace) -> Conversion:
     keep = observed_mask(positions).any(axis=0)
     positions, ped_ids = positions[:, keep], rec.ped_ids[keep]
     if positions.shape[1] == 0:
-        raise SystemExit(f"{path}: nobody is annotated in steps {args.start}..{args.start + len(positions) - 1}")
+        raise ValueError(f"{path}: nobody is annotated in steps {args.start}..{args.start + len(positions) - 1}")
     map_name = MAP_OF_RECORDING.get(name)
     if map_name is not None:
         grid = load_map(args.data_root, map_name, positions, args.resolution)
@@ -351,8 +351,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         conv = args.run(args)
         write_conversion(conv, args.out, args.frame_id, args.force)
-    except (ValueError, FileNotFoundError, FileExistsError) as exc:
-        print(f"stgnit-convert: error: {exc}", file=sys.stderr)
+    except (ValueError, OSError, KeyError, ImportError) as exc:  # one line naming the file and the problem, no traceback
+        print(f"stgnit-convert: error: {' '.join(str(exc).split()) or type(exc).__name__}", file=sys.stderr)
         return 2
     if args.report is not None:
         args.report.write_text(json.dumps(conv.report, indent=2, sort_keys=True) + "\n")

@@ -66,7 +66,8 @@ def robot_records(n_steps: int, in_odom: bool, tf_until_step: int | None = None)
     ids, pos = walkers(n_steps)
     records: list[tuple[int, int, str, object]] = []
     if not in_odom:
-        records.append((T0 - S, 0, TF_STATIC_TOPIC, tf_message([(T0 - S, "base_link", "laser", (LASER.x, LASER.y, 0.4), yaw_q(LASER.yaw))])))
+        mount = (T0 - S, "base_link", "laser", (LASER.x, LASER.y, 0.4), yaw_q(LASER.yaw))
+        records.append((T0 - S, 0, TF_STATIC_TOPIC, tf_message([mount])))
         last_tf = (tf_until_step if tf_until_step is not None else n_steps - 1) * STEP
         for k in range(-20, last_tf // 50_000_000 + 1):  # 20 Hz, on the tracker's stamps as well
             stamp = T0 + k * 50_000_000
@@ -255,7 +256,8 @@ def format_records() -> list[tuple[str, int, object]]:
     """A map, clock, and walkers in two tracker namespaces with the same ids (1-3 each)."""
     grid = np.zeros((60, 80), dtype=bool)
     grid[40:42, 10:70] = True
-    records: list[tuple[str, int, object]] = [(MAP_TOPIC, T0, occupancy_grid_message(OccupancyMap(grid, 0.1, np.array([-1.0, -1.0]), "map"), T0))]
+    occupancy = OccupancyMap(grid, 0.1, np.array([-1.0, -1.0]), "map")
+    records: list[tuple[str, int, object]] = [(MAP_TOPIC, T0, occupancy_grid_message(occupancy, T0))]
     rng = np.random.default_rng(5)
     start, vel = rng.uniform(0, 5, (2, 3, 2)), rng.normal(0, 0.5, (2, 3, 2))
     for k in range(30):
@@ -318,3 +320,26 @@ def test_two_trackers_with_the_same_ids_are_all_scored(format_bags: dict[str, Pa
             if np.isfinite(future[0, p]).all():
                 np.testing.assert_array_equal(future[0, p], pos[j])
     assert result.tally.n == complete > 0
+
+
+def test_convert_errors_are_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """stgnit-convert on a wrong --data-root, an unknown scene or recording, bad step ranges, malformed STCrowd
+    JSON: exit 2 and one line naming the problem (catches SystemExit's exit 1 without the
+    prefix, and tracebacks)."""
+    from stgnit_ros.bags import convert
+
+    (tmp_path / "st" / "anno").mkdir(parents=True)
+    (tmp_path / "st" / "anno" / "1.json").write_text("{broken")
+    (tmp_path / "afile").write_text("x")
+    cases = {
+        "data root": (["eth-ucy", "eth", "--data-root", str(tmp_path / "nowhere"), "--out", str(tmp_path / "a")], "is --data-root right?"),
+        "scene": (["eth-ucy", "atlantis", "--data-root", str(tmp_path), "--out", str(tmp_path / "b")], "unknown scene"),
+        "recording": (["eth-ucy", "eth", "--recording", "crowds_zara01", "--data-root", str(tmp_path), "--out", str(tmp_path / "c")],
+                      "is not part of scene"),
+        "json": (["stcrowd", str(tmp_path / "st"), "--sequence", "1", "--out", str(tmp_path / "d")], "not valid JSON"),
+        "sequence": (["stcrowd", str(tmp_path / "st"), "--sequence", "4", "--out", str(tmp_path / "e")], "no annotation file"),
+    }
+    for name, (args, phrase) in cases.items():
+        assert convert.main(args) == 2, name
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("stgnit-convert: error:") and phrase in err[0], (name, err)
