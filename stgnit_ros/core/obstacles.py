@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from stgnit_ros.config import ObstacleConfig
+from stgnit_ros.core.neighbours import GridIndex
 
 
 @dataclass
@@ -155,6 +155,13 @@ class ObstacleNodes:
         self.points = pooled_obstacle_points(grid, self.config.cell_size)
         grid.occupied_table()  # for the stop layer (core/stopping.py), made here with the pooling, not in a tick
         self.transform = transform
+        self._index: GridIndex | None = None  # the points in cells of side od, made once per grid (and od)
+
+    def _grid_index(self) -> GridIndex:
+        size = max(float(self.config.od), 1e-6)
+        if self._index is None or self._index.size != size:
+            self._index = GridIndex(self.points, size)
+        return self._index
 
     def select(self, path_points: np.ndarray) -> np.ndarray:
         """``[M, 2]`` obstacle points within ``od`` of any of ``path_points`` ``[P, 2]``.
@@ -171,13 +178,12 @@ class ObstacleNodes:
         return self._select(pts)
 
     def _select(self, pts: np.ndarray) -> np.ndarray:
-        lo = pts.min(axis=0) - self.config.od
-        hi = pts.max(axis=0) + self.config.od
-        cand = np.nonzero(((self.points >= lo) & (self.points <= hi)).all(axis=1))[0]
-        if len(cand) == 0:
+        idx, _, dist = self._grid_index().query(pts, self.config.od)  # every (point, path point) pair within od
+        if len(idx) == 0:
             return np.zeros((0, 2))
-        dist, _ = cKDTree(pts).query(self.points[cand], distance_upper_bound=self.config.od)
-        near = dist <= self.config.od
-        cand, dist = cand[near], dist[near]
+        first = np.lexsort((dist, idx))  # per point, its nearest path point first
+        keep = np.ones(len(first), dtype=bool)
+        keep[1:] = idx[first][1:] != idx[first][:-1]
+        cand, dist = idx[first][keep], dist[first][keep]
         order = np.lexsort((self.points[cand, 1], self.points[cand, 0], dist))
         return self.points[cand[order[: self.config.max_nodes]]]

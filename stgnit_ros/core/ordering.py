@@ -5,8 +5,8 @@ so the row order matters. Nodes (pedestrians and obstacle nodes) are clustered
 with DBSCAN and laid out cluster by cluster. With ``min_samples = 1`` (the
 paper's setting: every node is a core point) DBSCAN's clusters are the connected
 components of the graph of nodes within ``eps`` of each other, which is how they
-are computed here (a k-d tree for the pairs, then label propagation: the same labels
-as scikit-learn's ``DBSCAN``, a fifth of its time on a tick's 50-250 nodes).
+are computed here (the pairs from a grid of cells, ``core/neighbours.py``, then label propagation:
+the same labels as scikit-learn's ``DBSCAN``, without importing it or scipy).
 
 The order is canonical: it depends on the set of nodes, not on the order they
 were given in, so shuffling the input tracks shuffles the output the same way.
@@ -15,9 +15,9 @@ were given in, so shuffling the input tracks shuffles the output the same way.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from stgnit_ros.config import OrderingConfig
+from stgnit_ros.core.neighbours import pairs_within
 
 
 def dbscan_order(
@@ -61,7 +61,7 @@ def cluster_labels(positions: np.ndarray, velocities: np.ndarray, config: Orderi
     feats = np.concatenate([np.asarray(positions, dtype=np.float64), config.fd * np.asarray(velocities, dtype=np.float64)], axis=1)
     if not np.isfinite(feats).all():
         raise ValueError("DBSCAN ordering needs finite positions and velocities")
-    pairs = cKDTree(feats).query_pairs(config.ad, output_type="ndarray")  # [E, 2], i < j
+    pairs = pairs_within(feats, config.ad)  # [E, 2], i < j, distance over all four features
     return connected_labels(len(feats), pairs)
 
 

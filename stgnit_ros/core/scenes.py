@@ -12,9 +12,9 @@ group's predictions are exactly those it would get alone.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+
+from stgnit_ros.core.neighbours import pairs_within
+from stgnit_ros.core.ordering import connected_labels
 
 
 def spatial_groups(points: np.ndarray, radius: float) -> np.ndarray:
@@ -27,9 +27,7 @@ def spatial_groups(points: np.ndarray, radius: float) -> np.ndarray:
     n = len(points)
     if n == 0 or radius <= 0 or np.linalg.norm(points.max(axis=0) - points.min(axis=0)) <= radius:
         return np.zeros(n, dtype=np.int64)  # no pair is farther apart than the bounding box's diagonal
-    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
+    labels = connected_labels(n, pairs_within(points, radius))  # numbered by lowest member, as scipy's components
     counts = np.bincount(labels)
     rank = np.empty_like(counts)
     rank[np.lexsort((np.arange(len(counts)), -counts))] = np.arange(len(counts))  # largest first, ties by first member

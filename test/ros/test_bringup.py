@@ -27,6 +27,13 @@ from test.ros.test_node import Harness, model_override, spin_until, tracker
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 
+
+def mode0_ids(msg) -> set[int]:
+    """Track ids with a first-mode model path in a ``predicted_paths`` message (``stgnit/.../mode0`` namespaces)."""
+    from visualization_msgs.msg import Marker
+
+    return {m.id for m in msg.markers if m.action == Marker.ADD and m.ns.startswith("stgnit/") and m.ns.endswith("mode0")}
+
 #: Every transition id of lifecycle_msgs/Transition, and one that does not exist.
 ALL_TRANSITIONS = list(range(0, 9)) + [42]
 #: The transitions rcl's default state machine allows from each primary state (the rest must be refused).
@@ -131,7 +138,7 @@ def test_a_separate_nav2_manager_brings_the_node_up_by_transition_id(small_check
         assert manager.startup(), manager.error
         assert manager.get_state(harness.service_prefix) == "active"
         publish = tracker(harness)
-        assert spin_until(harness.executor, lambda: any(harness.predicted_ids(m) == {1, 2} for m in harness.paths), 15.0, publish)
+        assert spin_until(harness.executor, lambda: any(mode0_ids(m) == {1, 2} for m in harness.paths), 15.0, publish)
         assert predictor.service.dropped.get("executor_error", 0) == 0
     finally:
         manager.close()
