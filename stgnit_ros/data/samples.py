@@ -65,17 +65,24 @@ class TrainingSamples:
         self.obstacle_cache = ObstacleCache(obstacles)
         self.gap_prob = gap_prob
         self.jitter = jitter
-        self.rng = np.random.default_rng(seed)
+        self.seed = seed
+        #: Gaps and jitter are drawn from ``(seed, epoch, window index)`` (:meth:`set_epoch`): the same draws whichever
+        #: process of a data-parallel run builds a window, and in whatever order.
+        self.epoch = 0
         self._cache: dict[int, tuple[SceneGraph, np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def __len__(self) -> int:
         return len(self.windows)
 
-    def _with_gaps(self, w: Window) -> tuple[np.ndarray, np.ndarray]:
+    def set_epoch(self, epoch: int) -> None:
+        """New gap and jitter draws for every window (call once per epoch: each window is built once an epoch)."""
+        self.epoch = int(epoch)
+
+    def _with_gaps(self, w: Window, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         hist, predict = w.history, w.predict
         if self.gap_prob <= 0:
             return hist, predict
-        drop = self.rng.random(hist.shape[:2]) < self.gap_prob
+        drop = rng.random(hist.shape[:2]) < self.gap_prob
         gapped = hist.copy()
         gapped[drop] = np.nan
         keep = observed_mask(gapped).any(axis=0)
@@ -91,9 +98,10 @@ class TrainingSamples:
         if i in self._cache:
             return self._cache[i]
         w = self.windows[i]
-        hist, predict = self._with_gaps(w)
+        rng = np.random.default_rng((self.seed, self.epoch, i))
+        hist, predict = self._with_gaps(w, rng)
         if self.jitter > 0:
-            hist = hist + self.rng.normal(0.0, self.jitter, hist.shape)  # NaN gaps stay NaN
+            hist = hist + rng.normal(0.0, self.jitter, hist.shape)  # NaN gaps stay NaN
         keep = observed_mask(hist).any(axis=0)
         hist, predict, future = hist[:, keep], predict[keep], w.future[:, keep]
         scene, _ = prepare_scene(hist, predict, self.ordering, None, future)

@@ -146,8 +146,11 @@ def train(
     dataset: str = "eth_ucy",
     cache_dir: Path | None = None,
     init: Path | None = None,
+    windows: tuple[list, list] | None = None,
 ) -> dict[str, Any]:
     """Train one model; returns a summary (best validation loss, epochs, minutes, samples/s).
+
+    ``windows``: ``(train, validation)`` windows to train on instead of those of ``dataset`` (tests, other data).
 
     Under ``torchrun --nproc_per_node N`` (gloo) the N processes split every global batch of
     ``batch_size`` scenes, stay in step (DDP) and rank 0 writes the checkpoints and the log.
@@ -160,9 +163,12 @@ def train(
     out_dir.mkdir(parents=True, exist_ok=True)
     stride = tcfg.sim_window_stride
     sensor = tcfg.sim_sensor_view
-    train_w = training_windows(training_recordings(dataset, data_root, test_scene, "train", cache_dir), tcfg.mode, stride, sensor)
-    val_w = training_windows(training_recordings(dataset, data_root, test_scene, "val", cache_dir), tcfg.mode, stride, sensor)
-    train_set = TrainingSamples(train_w, cfg.ordering, cfg.obstacles, gap_prob=tcfg.augment_gap_prob, seed=tcfg.seed + par.rank,
+    if windows is not None:
+        train_w, val_w = windows
+    else:
+        train_w = training_windows(training_recordings(dataset, data_root, test_scene, "train", cache_dir), tcfg.mode, stride, sensor)
+        val_w = training_windows(training_recordings(dataset, data_root, test_scene, "val", cache_dir), tcfg.mode, stride, sensor)
+    train_set = TrainingSamples(train_w, cfg.ordering, cfg.obstacles, gap_prob=tcfg.augment_gap_prob, seed=tcfg.seed,
                                  jitter=tcfg.augment_jitter)
     val_set = TrainingSamples(val_w, cfg.ordering, cfg.obstacles)
     model = STGNIT(cfg.model).to(tcfg.device)
@@ -210,6 +216,7 @@ def train(
     budget_s = tcfg.max_minutes * 60.0
     epoch = start_epoch
     for epoch in range(start_epoch, tcfg.epochs):
+        train_set.set_epoch(epoch)  # the gaps and jitter of this epoch, the same on every rank
         order = rng.permutation(len(train_set))
         n_batches = len(order) // tcfg.batch_size
         if tcfg.max_steps_per_epoch:

@@ -1,8 +1,10 @@
-"""Data-parallel training (DDP, gloo on CPU): two processes, each on its share of every global batch, stay in
-step with one process on the whole batch (``stgnit_ros.learn.training.batch_loss`` and ``stgnit_ros.learn.parallel.Parallel``)."""
+"""Data-parallel training (DDP, gloo on CPU): two processes of the real training entry point
+(``stgnit_ros.learn.training.train``, what ``stgnit-train`` runs under ``torchrun``), each on its share of every
+global batch, train as one process on the whole batch."""
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 from pathlib import Path
@@ -11,24 +13,23 @@ import numpy as np
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
-from torch.nn.parallel import DistributedDataParallel as DDP
 
-from stgnit_ros.config import ModelConfig, ObstacleConfig, OrderingConfig
+from stgnit_ros.config import ModelConfig, ObstacleConfig, OrderingConfig, StgnitConfig
 from stgnit_ros.core.history import observed_mask, prediction_condition
 from stgnit_ros.core.model import STGNIT
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.data.eth_ucy import Window
 from stgnit_ros.data.samples import TrainingSamples, two_pass_scenes
 from stgnit_ros.learn.parallel import Parallel
-from stgnit_ros.learn.training import batch_loss
+from stgnit_ros.learn.recipe import load_config
+from stgnit_ros.learn.training import batch_loss, train
 from test.conftest import walking_scene
 
-#: Global batch of each optimiser step: 7 does not divide between 2 processes (shares of 4 and 3).
-GLOBAL_BATCHES = (8, 7, 8)
+REPO = Path(__file__).resolve().parents[2]
 MODEL = ModelConfig(gru_hidden=16, bigru_hidden=16, mlp_hidden=16)
 
 
-def synthetic_windows(count: int = 24) -> list[Window]:
+def synthetic_windows(count: int = 24, first_seed: int = 50) -> list[Window]:
     """Walkers with gaps; every other window has a map of pillars (so the second pass trains on obstacle nodes)."""
     occ = np.zeros((200, 200), dtype=bool)  # 0.1 m cells from (-10, -10)
     for r in range(4, 200, 12):
@@ -37,53 +38,41 @@ def synthetic_windows(count: int = 24) -> list[Window]:
     grid = OccupancyMap(occ, 0.1, np.array([-10.0, -10.0]), "map")
     out = []
     for s in range(count):
-        hist, fut = walking_scene(3 + s % 5, seed=50 + s, gap_prob=0.25)
+        hist, fut = walking_scene(3 + s % 5, seed=first_seed + s, gap_prob=0.25)
         predict = prediction_condition(hist)
         scored = predict & observed_mask(fut).all(axis=0)
         out.append(Window(hist, fut, predict, scored, np.arange(hist.shape[1]), s, "synthetic", grid if s % 2 else None))
     return out
 
 
-def run_steps(par: Parallel) -> tuple[dict[str, torch.Tensor], list[float]]:
-    """One optimiser step of ``batch_loss`` (two passes, rotation, mirror and scale augmentation, the obstacle penalty)
-    per global batch of ``GLOBAL_BATCHES`` windows, this process taking its share; returns the parameters and the
-    global loss of each step."""
-    torch.manual_seed(0)
-    model = STGNIT(MODEL)
-    net = DDP(model, find_unused_parameters=True) if par.world > 1 else model
-    # SGD: its step is linear in the gradient. Adam's is not: a gradient that is zero by construction, e.g. the
-    # mode scorer's last bias (the softmax over modes ignores a shift), is float round-off that Adam turns into
-    # steps of +-lr, different in every summation order.
-    opt = torch.optim.SGD(model.parameters(), lr=0.05, momentum=0.9)
-    samples = TrainingSamples(synthetic_windows(), OrderingConfig(), ObstacleConfig())
-    rng = np.random.default_rng(0)  # the augmentation of the global batch: the same draws on every rank
-    losses = []
-    start = 0
-    for size in GLOBAL_BATCHES:
-        chosen = np.arange(start, start + size) % len(samples)
-        start += size
-        idx = [int(i) for i in par.shard(chosen)]
-        loss, parts = batch_loss(net, samples, idx, "cpu", MODEL.mode_loss_weight, par, rng, two_pass=True, scale_max=1.3,
-                                 obstacle=(1.0, 0.5, 3))
-        assert "obstacle" in parts
-        opt.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-        opt.step()
-        losses.append(par.sum([float(loss.detach()) / par.world])[0])
-    return {k: v.detach().clone() for k, v in model.state_dict().items()}, losses
+#: The shipped recipe (config/train.yaml: Adam, moving average of the weights, rotation and mirror, two passes), small:
+#: 16-wide layers, a global batch of 7 (shares of 4 and 3), 3 steps in each of 2 epochs (the per-epoch draws and
+#: the schedule), the epochs schedule (the time one follows each machine's clock), and the options the shipped
+#: recipe leaves off that draw per sample: extra history gaps, jitter, scale.
+RECIPE = ["model.gru_hidden=16", "model.bigru_hidden=16", "model.mlp_hidden=16", "train.batch_size=7", "train.epochs=2",
+          "train.max_steps_per_epoch=3", "train.lr_schedule=epochs", "train.threads=1", "train.max_minutes=60",
+          "train.augment_gap_prob=0.3", "train.augment_jitter=0.02", "train.augment_scale=1.3"]
+#: The mode scorer's output bias is one number added to every mode's logit: the softmax over modes ignores it, so its
+#: gradient is zero up to round-off, which Adam turns into steps of +-lr that differ with the summation order. It is
+#: left out of the comparison of weights; the models' outputs (probabilities included) are compared instead.
+SHIFT_ONLY = {"ModeScorer.net.2.bias"}
 
 
-def _worker(rank: int, world: int, port: int, out_dir: str) -> None:
+def run_training(out_dir: Path) -> None:
+    """``stgnit_ros.learn.training.train`` (what ``stgnit-train`` calls) on the synthetic windows, as this process
+    (one, or a rank of ``WORLD_SIZE``)."""
+    cfg, tcfg = load_config(REPO / "config" / "train.yaml", RECIPE)
+    assert tcfg.ema_decay > 0 and tcfg.augment_rotate and tcfg.two_pass  # the shipped recipe's switches
+    train(cfg, tcfg, None, out_dir, out_dir, progress=False, windows=(synthetic_windows(24), synthetic_windows(8, first_seed=90)))
+
+
+def _train_worker(rank: int, world: int, port: int, out_dir: str) -> None:
     os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), WORLD_SIZE=str(world), RANK=str(rank), LOCAL_RANK=str(rank))
-    torch.set_num_threads(1)
-    par = Parallel.from_env()
-    assert (par.rank, par.world) == (rank, world)
     try:
-        state, losses = run_steps(par)
-        torch.save({"state": state, "losses": losses}, Path(out_dir) / f"rank{rank}.pt")
+        run_training(Path(out_dir))
     finally:
-        dist.destroy_process_group()
+        if dist.is_initialized():
+            dist.destroy_process_group()
 
 
 def _free_port() -> int:
@@ -95,25 +84,51 @@ def _free_port() -> int:
 def test_the_windows_train_a_second_pass() -> None:
     torch.manual_seed(0)
     samples = TrainingSamples(synthetic_windows(), OrderingConfig(), ObstacleConfig())
-    scenes = two_pass_scenes(STGNIT(MODEL), samples, list(range(GLOBAL_BATCHES[0])), "cpu")
+    scenes = two_pass_scenes(STGNIT(MODEL), samples, list(range(8)), "cpu")
     assert sum(bool(s.is_obstacle.any()) for s in scenes) >= 2  # obstacle nodes from the model's own first pass
 
 
-def test_two_gloo_processes_stay_in_step_with_one(tmp_path: Path, monkeypatch) -> None:
+def outputs(state: dict[str, torch.Tensor], cfg_dict: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """Paths and mode probabilities of the checkpoint's model on 8 held-out windows (first pass)."""
+    from stgnit_ros.core.graph import collate
+
+    model = STGNIT(StgnitConfig.from_dict(cfg_dict).model)
+    model.load_state_dict(state)
+    model.eval()
+    samples = TrainingSamples(synthetic_windows(8, first_seed=200), OrderingConfig(), ObstacleConfig())
+    with torch.no_grad():
+        paths, logits = model(collate([samples[i] for i in range(len(samples))]))
+    return paths, torch.softmax(logits, dim=1)
+
+
+def test_two_gloo_processes_train_as_one(tmp_path: Path, monkeypatch) -> None:
+    """The real entry point (``train``: Adam, the moving average, the shipped augmentations plus gaps, jitter and scale,
+    two epochs): two gloo processes, each on its share of every global batch, end with the weights, moving average,
+    validation figures and outputs of one process on the whole batch. Catches a rank drawing its own augmentation
+    (e.g. the gaps seeded per rank: 2.97 against 2.98 validation minADE after 6 steps), a loss not normalised by the
+    global count, and shares that skip or repeat a window."""
     monkeypatch.delenv("WORLD_SIZE", raising=False)
-    single, single_losses = run_steps(Parallel())
-    mp.spawn(_worker, args=(2, _free_port(), str(tmp_path)), nprocs=2, join=True)
-    ranks = [torch.load(tmp_path / f"rank{r}.pt") for r in range(2)]
+    run_training(tmp_path / "one")
+    mp.spawn(_train_worker, args=(2, _free_port(), str(tmp_path / "two")), nprocs=2, join=True)
+    one, two = (torch.load(tmp_path / d / "last.pt", weights_only=False) for d in ("one", "two"))
+    assert one["meta"]["processes"] == 1 and two["meta"]["processes"] == 2
     torch.manual_seed(0)
-    init = STGNIT(MODEL).state_dict()
+    init = STGNIT(StgnitConfig.from_dict(one["config"]).model).state_dict()
     moved = 0.0
-    for name, value in single.items():
-        for r, got in enumerate(ranks):
-            torch.testing.assert_close(got["state"][name], value, atol=1e-5, rtol=0, msg=f"rank {r}: {name}")
-        moved = max(moved, float((value - init[name]).abs().max()))
-    assert moved > 1e-3  # the steps did change the parameters
-    for got in ranks:
-        np.testing.assert_allclose(got["losses"], single_losses, atol=1e-5, rtol=0)
+    for key in ("state_dict", "ema_state_dict"):  # the moving average (validated, shipped) and the weights themselves
+        for name, value in one[key].items():
+            if name in SHIFT_ONLY:
+                continue
+            torch.testing.assert_close(two[key][name], value, atol=2e-5, rtol=0, msg=f"{key}: {name}")
+            moved = max(moved, float((one["state_dict"][name] - init[name]).abs().max()))
+    assert moved > 1e-3  # the steps did change the weights
+    for key in ("state_dict", "ema_state_dict"):
+        for a, b in zip(outputs(one[key], one["config"]), outputs(two[key], two["config"])):
+            torch.testing.assert_close(b, a, atol=2e-5, rtol=0)
+    logs = [[json.loads(line) for line in (tmp_path / d / "log.jsonl").read_text().splitlines()] for d in ("one", "two")]
+    assert len(logs[0]) == len(logs[1]) == 2
+    for a, b in zip(*logs):
+        assert abs(a["val_ade"] - b["val_ade"]) < 1e-5 and abs(a["val_ade1"] - b["val_ade1"]) < 1e-5
 
 
 def test_augmentation_switches_are_honoured() -> None:
