@@ -93,7 +93,8 @@ def test_a_backend_that_is_not_installed_says_so() -> None:
             print(type(exc).__name__, exc)
     ''')
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert "BackendUnavailable" in proc.stdout and "not installed" in proc.stdout and "onnxruntime" in proc.stdout, proc.stdout + proc.stderr
+    said = proc.stdout
+    assert "BackendUnavailable" in said and "not installed" in said and "onnxruntime" in said, said + proc.stderr
 
 
 def test_backend_parameter_is_checked(tmp_path: Path) -> None:
