@@ -10,10 +10,10 @@ OUT ?= out
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt requirements-sim.txt setup.py
+$(STAMP): requirements.txt requirements-train.txt requirements-sim.txt setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet -r requirements.txt -r requirements-train.txt
 	# Simulator for the bundled scenes only (not a node dependency): --no-deps skips its GUI packages.
 	$(PY) -m pip install --quiet --no-deps -r requirements-sim.txt
 	$(PY) -m pip install --quiet --no-deps -e .

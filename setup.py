@@ -1,10 +1,19 @@
 """ament_python package stgnit_ros (also installable with pip into a virtual environment)."""
 
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 package_name = "stgnit_ros"
+
+
+def _requirements(name: str) -> list[str]:
+    """The pinned requirements of ``name`` beside this file (none when it is not there, e.g. in an sdist)."""
+    path = Path(__file__).resolve().parent / name
+    lines = path.read_text().splitlines() if path.is_file() else []
+    return [line.split("#")[0].strip() for line in lines if line.split("#")[0].strip()]
+
 
 setup(
     name=package_name,
@@ -21,6 +30,9 @@ setup(
     # The trained weights are package data (stgnit_ros/weights/*.pt, found by stgnit_ros.weights.default_model_path):
     # a colcon install has them under lib/python3.*/site-packages/stgnit_ros/weights, a pip install likewise.
     install_requires=["setuptools"],
+    # The node's pip dependencies are requirements.txt; training, evaluation, export and tests add these
+    # (`pip install '.[train]'`, the same pins as requirements-train.txt).
+    extras_require={"train": _requirements("requirements-train.txt")},
     zip_safe=False,
     maintainer="stgnit_ros developers",
     maintainer_email="dev@stgnit-ros.invalid",
