@@ -46,7 +46,7 @@ from stgnit_ros.bags.io import (
     write_messages,
 )
 from stgnit_ros.config import T_PRED
-from stgnit_ros.core.baselines import cvm, cvm_fan
+from stgnit_ros.core.baselines import cvm, cvm_fan, lscv, lscv_fan
 from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.core.service import LogFn, PredictionService, ServiceConfig, TickResult, step_ns
@@ -63,7 +63,7 @@ SCORE_K = 3
 #: (``docs/results/eth_ucy.md``; univ's split gives 10). ``--cvm3-angle-deg`` changes it.
 CVM3_ANGLE_DEG = 16.0
 #: The baselines scored beside the model, in summary order.
-BASELINES = ("cv", "cvm3")
+BASELINES = ("cv", "cvm3", "lscv", "lscv3")
 
 
 @dataclass
@@ -162,7 +162,8 @@ def score(ticks: list[TickResult], truth: GroundTruth, k: int, cvm3_angle_deg: f
         truth_c, incomplete = future[:, complete], t.incomplete[complete]
         history = t.history[:, t.predicted][:, complete]  # [T_OBS, C, 2], the model's input for these tracks
         shift = np.asarray(t.t0_shift_steps, dtype=np.int64)[t.predicted][complete] if len(t.t0_shift_steps) else None
-        baselines = (("cv", lambda h, n: cvm(h, n)), ("cvm3", lambda h, n: cvm_fan(h, angle, n)))
+        baselines = (("cv", lambda h, n: cvm(h, n)), ("cvm3", lambda h, n: cvm_fan(h, angle, n)),
+                     ("lscv", lambda h, n: lscv(h, n)), ("lscv3", lambda h, n: lscv_fan(h, angle, n)))
         for name, paths in (("model", t.paths[:, :, complete]), *((n, _from_tick_t0(f, history, shift)) for n, f in baselines)):
             ade, fde = min_ade_fde(paths, truth_c, k=k)
             tallies[name].add(ade, fde, incomplete)
@@ -318,6 +319,10 @@ def summary(result: ReplayResult, bag_name: str) -> str:
                 ranking = "first (the modes are unranked)"
             lines.append(f"the model's {ranking} path alone: ADE_1 = {top.ade:.3f} m, FDE_1 = {top.fde:.3f} m "
                          f"({ratio(top.ade, cv.ade)} constant velocity's ADE)")
+            ls, ls3 = result.baselines.get("lscv", ErrorTally()), result.baselines.get("lscv3", ErrorTally())
+            lines.append(f"least-squares line through the last 4 observed steps (LSCV): ADE = {ls.ade:.3f} m, FDE = {ls.fde:.3f} m; "
+                         f"LSCV-3 minADE_{result.k} = {ls3.ade:.3f} m; model / LSCV-3 = {ratio(t.ade, ls3.ade)} ADE, "
+                         f"first path / LSCV = {ratio(top.ade, ls.ade)} ADE")
     else:
         lines.append("no /tracks_gt in the bag: not scored")
     if result.dropped:
