@@ -181,12 +181,13 @@ class TrackBuffers:
 
         - ``"interpolate"``: from the detections nearest each instant, so a tracker at any rate (7 Hz, 13 Hz,
           jittered stamps) gives the positions at the grid's times. A detection at the instant is taken as is;
-          else the detections just before and after it, each at most ``tolerance_ns`` away, are interpolated
-          linearly; else the nearest detection within ``tolerance_ns`` on one side is extrapolated linearly from
-          the one before it on that side (at most ``2 * tolerance_ns`` apart), or taken as is when there is no
-          such one (a track's first detection); otherwise the instant is a gap. Detections up to ``tolerance_ns``
-          after ``t0_end_ns`` count (the tick runs after t0). A tracker at 2.5 Hz stamped on the grid gets exactly
-          the ``"latest"`` histories.
+          else the detections just before and after it are interpolated linearly, when one of them is at most
+          ``tolerance_ns`` away and they are at most ``3 * tolerance_ns`` apart (a 2.5 Hz tracker with jitter);
+          else the nearest detection within ``tolerance_ns`` on one side is extrapolated linearly from the one
+          next to it on that side (at most ``3 * tolerance_ns`` apart), or taken as is when there is no such one
+          (a track's first detection); otherwise the instant is a gap.
+          Detections up to ``tolerance_ns`` after ``t0_end_ns`` count (the tick runs after t0). A tracker at
+          2.5 Hz stamped on the grid gets exactly the ``"latest"`` histories.
         - ``"latest"``: the latest detection in each step ``(instant - step, instant]``, at whatever time in the
           step it was made.
 
@@ -200,7 +201,7 @@ class TrackBuffers:
         slots = np.asarray(slots, dtype=np.int64)
         n, t0, tol = len(slots), int(t0_end_ns), int(tolerance_ns)
         instants = t0 - (T_OBS - 1 - np.arange(T_OBS, dtype=np.int64)) * int(step_length_ns)  # [T_OBS]
-        lo, hi = int(instants[0]) - 3 * tol, t0 + tol
+        lo, hi = int(instants[0]) - 4 * tol, t0 + tol
         stamps = self.stamps[slots]  # [N, R]
         n_idx, r_idx = np.nonzero((stamps != _EMPTY) & (stamps >= lo) & (stamps <= hi))
         hist = np.full((n, T_OBS, 2), np.nan)
@@ -230,9 +231,9 @@ class TrackBuffers:
         ta, tb = st_s[a], st_s[b]
         near_a, near_b = a_ok & (g - ta <= tol), b_ok & (tb - g <= tol)
         exact = a_ok & (ta == g)
-        inter = ~exact & near_a & near_b
-        back = ~exact & ~inter & near_a & a2_ok & (ta - st_s[a2] <= 2 * tol)
-        fwd = ~exact & ~inter & ~near_a & near_b & b2_ok & (st_s[b2] - tb <= 2 * tol)
+        inter = ~exact & (near_a | near_b) & a_ok & b_ok & (tb - ta <= 3 * tol)
+        back = ~exact & ~inter & near_a & a2_ok & (ta - st_s[a2] <= 3 * tol)
+        fwd = ~exact & ~inter & ~near_a & near_b & b2_ok & (st_s[b2] - tb <= 3 * tol)
         hold_a = ~exact & ~inter & ~back & near_a
         hold_b = ~exact & ~inter & ~fwd & ~near_a & near_b
 

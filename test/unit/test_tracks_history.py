@@ -35,11 +35,12 @@ def truth(t0_end_ns: int, speeds: np.ndarray) -> np.ndarray:
     return np.stack([speeds[None, :] * t[:, None], np.broadcast_to(0.5 * np.arange(len(speeds)), (T_OBS, len(speeds)))], axis=-1)
 
 
-@pytest.mark.parametrize("rate_hz", [7.0, 13.0, 30.0])
-@pytest.mark.parametrize("lag_s", [0.0, 0.1])
+@pytest.mark.parametrize(("rate_hz", "lag_s"), [(7.0, 0.0), (7.0, 0.1), (13.0, 0.0), (13.0, 0.1), (30.0, 0.0), (30.0, 0.1),
+                                             (2.5, 0.1)])
 def test_any_rate_with_jitter_gives_the_10_hz_history(rate_hz: float, lag_s: float) -> None:
-    """A straight walker at 7, 13 and 30 Hz with +-20 ms stamp jitter: the same history as at 10 Hz, to 1 cm, at
-    ticks where detections after t0 have arrived (lag 0.1 s) or not (lag 0: the t0 position is extrapolated).
+    """A straight walker at 7, 13 and 30 Hz (and 2.5 Hz off the grid) with +-20 ms stamp jitter: the same history
+    as at 10 Hz, to 1 cm, at ticks where detections after t0 have arrived (lag 0.1 s, the default tick delay) or
+    not (lag 0: the t0 position is extrapolated).
 
     Catches the 'latest detection in the step' rule (up to 0.14 s early at 7 Hz: 0.19 m at 1.3 m/s) and an
     interpolation that leaves t0 a gap when nothing after it has arrived."""
