@@ -39,10 +39,14 @@
   <exec_depend>python3-tqdm</exec_depend>        <!-- stgnit-train, stgnit-eval -->
   <!-- rosbags: the installed stgnit-replay and stgnit-convert read and write bags with it. -->
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <!-- torch: python3-torch is the system package (Ubuntu 24.04 ships an older torch than the 2.13 CPU build in
-       requirements.txt that the project is tested with; python3-pytorch-pip is an end-of-life key in rosdistro).
-       The tested recipe (docs/node.md, "Bringup in a Nav2 robot") skips this key and installs the pinned torch into
-       a virtual environment with the system's ROS packages visible. -->
+  <!-- The network runs on ONNX Runtime (backend onnxruntime, the default): a pip key; Ubuntu 24.04 refuses pip into
+       the system Python (PEP 668), so the tested recipe (docs/node.md, "Bringup in a Nav2 robot") skips the pip keys
+       and installs the pinned packages into a virtual environment that sees the system's ROS packages. -->
+  <exec_depend>python3-onnxruntime-pip</exec_depend>
+  <!-- torch: not needed by the node with backend onnxruntime; used by backend torch and by the installed stgnit-train,
+       stgnit-eval and stgnit-bench. python3-torch is the system package (Ubuntu 24.04 ships an older torch than the
+       2.13 CPU build of requirements-train.txt that the project is tested with; python3-pytorch-pip is an end-of-life
+       key in rosdistro); the recipe skips it. -->
   <exec_depend>python3-torch</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

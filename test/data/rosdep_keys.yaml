@@ -26,6 +26,7 @@ exec_depend:
   python3-tqdm: rosdep python.yaml (ubuntu python3-tqdm)
   python3-rosbags-pip: rosdep python.yaml (pip rosbags; not in an older python.yaml snapshot, so rosdep older than it fails on it)
   python3-torch: rosdep python.yaml (ubuntu python3-torch; python3-pytorch-pip is an end-of-life migration alias)
+  python3-onnxruntime-pip: rosdep python.yaml (pip onnxruntime)
 test_depend:
   python3-pytest: rosdep python.yaml (ubuntu python3-pytest)
   python3-hypothesis: rosdep python.yaml (ubuntu python3-hypothesis)
@@ -60,6 +61,7 @@ modules:
   tqdm: python3-tqdm
   rosbags: python3-rosbags-pip
   torch: python3-torch
+  onnxruntime: python3-onnxruntime-pip
 none:
   lz4: installed with rosbags (its dependency), used to read lz4-compressed MCAP chunks
   backports: backports.zstd, installed with rosbags (its dependency), for zstd-compressed MCAP chunks

@@ -64,14 +64,15 @@ def shebang_interpreter(script: Path) -> list[str]:
 
 def test_installed_entry_point_interpreter_imports_the_nodes_dependencies(colcon_install: Path) -> None:
     """What ``ros2 run stgnit_ros predictor`` executes is run by its shebang's interpreter: that interpreter, in the
-    sourced workspace, must import torch, rclpy and the node. A plain ``colcon build`` from the system's colcon writes
-    ``#!/usr/bin/python3``, which here (as on a robot whose torch lives in a venv) has no torch: the import fails, so
-    this test catches that build."""
+    sourced workspace, must import the network runtime (onnxruntime), rclpy and the node. A plain ``colcon build`` from the system's
+    colcon writes ``#!/usr/bin/python3``, which here (as on a robot whose pinned packages live in a venv) has none of
+    them: the import fails, so this test catches that build."""
     interpreter = shebang_interpreter(executable(colcon_install))
-    imports = "import torch, numpy, scipy, yaml, rclpy, lifecycle_msgs, stgnit_ros.ros.node; print(torch.__version__)"
+    imports = ("import numpy, scipy, yaml, rclpy, lifecycle_msgs, onnxruntime, stgnit_ros.ros.node; "
+               "print(onnxruntime.__version__)")
     proc = sourced(colcon_install, " ".join(interpreter) + f" -c '{imports}'")
     assert proc.returncode == 0, f"{interpreter} cannot import the node's dependencies:\n{proc.stderr[-2000:]}"
-    assert proc.stdout.strip().split(".")[0].isdigit()  # torch's version: the real torch, not a namespace package
+    assert proc.stdout.strip().split(".")[0].isdigit()  # a real onnxruntime, not a namespace package
 
 
 def test_installed_executable_without_a_model_stays_up_unconfigured_and_says_why(colcon_install: Path, tmp_path: Path) -> None:
@@ -159,7 +160,7 @@ def test_rviz_config_shows_tracks_paths_points_and_map() -> None:
     assert displays["/map"]["Topic"]["Durability Policy"] == "Transient Local"  # map_server latches
     assert displays["/tracks"]["Topic"]["Reliability Policy"] == "Best Effort"  # connects to either kind of tracker
     assert displays["/predicted_points"]["Channel Name"] == "probability"
-    assert {"fallback", "stgnit/mode0"} <= set(displays["/predicted_paths"]["Namespaces"])
+    assert {"stgnit/people/fallback", "stgnit/people/mode0"} <= set(displays["/predicted_paths"]["Namespaces"])
     # the launch file remaps exactly these absolute names into the node's namespace
     _, used = launch_arguments_from_source()
     assert {t.lstrip("/") for t in displays} <= used

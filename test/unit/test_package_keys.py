@@ -72,7 +72,7 @@ def test_every_key_is_in_the_checked_list_under_its_tag() -> None:
 def test_the_reviewed_keys() -> None:
     """The keys a Jazzy install needs for what ships: the Python tf2, the launch command, torch's system key."""
     keys = declared()
-    assert {"tf2_ros_py", "ros2launch", "launch", "launch_ros", "python3-torch", "python3-rosbags-pip"} <= keys["exec_depend"]
+    assert {"tf2_ros_py", "ros2launch", "launch", "launch_ros", "python3-onnxruntime-pip", "python3-rosbags-pip"} <= keys["exec_depend"]
     assert "python3-sklearn" in keys["test_depend"] and "python3-sklearn" not in keys["exec_depend"]
 
 
