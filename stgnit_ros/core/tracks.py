@@ -209,14 +209,17 @@ class TrackBuffers:
             return hist.transpose(1, 0, 2)
         st = stamps[n_idx, r_idx]
         age = (self.head[slots][n_idx] - 1 - r_idx) % RING_SIZE  # 0 = the latest written
-        order = np.lexsort((-age, st, n_idx))  # by track, then stamp; equal stamps: the first written first
-        n_s, st_s, r_s = n_idx[order], st[order], r_idx[order]
+        span = hi - lo + 1
+        key = n_idx * span + (st - lo)  # by track, then stamp (fits int64: span < 2**33, tracks < 2**20)
+        order = np.argsort(key * RING_SIZE + (RING_SIZE - 1 - age))  # equal stamps: the first written first
+        key, r_s = key[order], r_idx[order]
         first = np.ones(len(order), dtype=bool)
-        first[1:] = (n_s[1:] != n_s[:-1]) | (st_s[1:] != st_s[:-1])
-        n_s, st_s, r_s = n_s[first], st_s[first], r_s[first]
+        first[1:] = key[1:] != key[:-1]
+        key, r_s = key[first], r_s[first]
+        n_s = key // span
+        st_s = key - n_s * span + lo
         pos = self.positions[slots[n_s], r_s]  # [M, 2], sorted by (track, stamp)
-        m, span = len(n_s), hi - lo + 1
-        key = n_s * span + (st_s - lo)
+        m = len(key)
         track = np.arange(n, dtype=np.int64)[:, None]  # [N, 1]
         a = np.searchsorted(key, track * span + (instants - lo)[None, :], side="right") - 1  # [N, T]: latest <= instant
 
