@@ -343,3 +343,42 @@ def test_convert_errors_are_one_line_and_exit_2(tmp_path: Path, capsys: pytest.C
         assert convert.main(args) == 2, name
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("stgnit-convert: error:") and phrase in err[0], (name, err)
+
+
+# --- trackers at rates that do not divide the 0.4 s grid ------------------------------------
+
+
+def rate_records(rate_hz: float, jitter_s: float, seed: int = 0, duration_s: float = 16.0) -> list[tuple[str, int, object]]:
+    """Two people walking straight parallel lines, detected at ``rate_hz`` with uniform stamp jitter (positions true at
+    the stamps); /tracks_gt on the 0.4 s grid."""
+    rng = np.random.default_rng(seed)
+    start, vel = np.array([[0.0, 0.0], [1.0, 2.0]]), np.array([[1.2, 0.1], [1.1, -0.05]])
+    records: list[tuple[int, int, str, object]] = []
+    for k, t in enumerate(np.arange(0.0, duration_s, 1.0 / rate_hz)):
+        t = t + (rng.uniform(-jitter_s, jitter_s) if k else 0.0)  # the first on the grid: it places the ticks
+        stamp = T0 + round(t * 1e9)
+        records.append((stamp, 1, TRACKS_TOPIC, track_markers_message(np.array([1, 2]), start + vel * t, "map", stamp)))
+    for k in range(int(duration_s / 0.4) + 1):
+        stamp = T0 + k * STEP
+        records.append((stamp, 2, TRACKS_GT_TOPIC, track_markers_message(np.array([1, 2]), start + vel * k * 0.4, "map", stamp)))
+    records.sort(key=lambda r: (r[0], r[1]))
+    return [(topic, t, m) for t, _, topic, m in records]
+
+
+def test_trackers_at_7_and_13_hz_predict_as_at_10_hz(tmp_path: Path) -> None:
+    """Straight walkers from a tracker at 7 and 13 Hz with +-20 ms stamp jitter, the shipped model: constant velocity
+    on the node's histories is within 0.02 m of exact and the first path's error is the 10 Hz one to 0.05 m; the
+    'latest in the step' rule, kept as an option, is measurably off at 7 Hz (catches histories irregular in time:
+    0.33 m CV error at 7 Hz with the old rule)."""
+    figures = {}
+    for rate in (7.0, 10.0, 13.0):
+        write_messages(tmp_path / f"r{rate:g}", rate_records(rate, 0.02, seed=int(rate)))
+        figures[rate] = replay(tmp_path / f"r{rate:g}", ServiceConfig()).figures()
+    ref = figures[10.0]
+    assert ref["n"] > 50 and ref["cv"]["ade"] < 0.02
+    for rate in (7.0, 13.0):
+        assert figures[rate]["n"] == ref["n"]
+        assert figures[rate]["cv"]["ade"] < 0.02, rate
+        assert abs(figures[rate]["ade1"] - ref["ade1"]) < 0.05, rate
+    latest = replay(tmp_path / "r7", ServiceConfig(history_sampling="latest")).figures()
+    assert latest["cv"]["ade"] > 0.1
