@@ -86,12 +86,13 @@ class Tf2Lookup:
     """A :data:`~stgnit_ros.core.transforms.FrameLookup` over a :class:`TransformSource`:
     ``(target_frame, source_frame, stamp_ns) -> Transform2D | None``; misses counted by reason in :attr:`misses`.
 
-    ``listener`` (a ``tf2_ros.TransformListener``, if any) is unregistered by :meth:`close`.
+    ``on_close`` (if given) releases what the source holds on a node (tf2's listener, service and clock callback);
+    :meth:`close` calls it once.
     """
 
-    def __init__(self, source: TransformSource, listener: Any = None) -> None:
+    def __init__(self, source: TransformSource, on_close: Callable[[], None] | None = None) -> None:
         self.source = source
-        self.listener = listener
+        self._on_close = on_close
         self.misses: Counter = Counter()
 
     def __call__(self, target_frame: str, source_frame: str, stamp_ns: int) -> Transform2D | None:
@@ -108,9 +109,9 @@ class Tf2Lookup:
         return found.transform is None and found.reason == LATE
 
     def close(self) -> None:
-        if self.listener is not None:
-            self.listener.unregister()
-            self.listener = None
+        if self._on_close is not None:
+            self._on_close()
+            self._on_close = None
 
 
 def tf2_available() -> bool:
@@ -122,9 +123,19 @@ def make_tf2_lookup(node: Node) -> Tf2Lookup | None:
     listener on ``/tf``, ``/tf_static``), or None without tf2_ros."""
     if not tf2_available():
         return None
-    buffer = tf2_ros.Buffer(node=node)
+    buffer = tf2_ros.Buffer(node=node)  # on the node's clock: a jump back in sim time clears it
     listener = tf2_ros.TransformListener(buffer, node, spin_thread=False)
-    return Tf2Lookup(Tf2RosSource(buffer), listener)
+
+    def release() -> None:  # cleanup then configure again must not leave a second tf2_frames service or jump callback
+        listener.unregister()
+        service = getattr(buffer, "srv", None)
+        if service is not None:
+            node.destroy_service(service)
+        handle = getattr(buffer, "jump_handle", None)
+        if handle is not None:
+            handle.unregister()
+
+    return Tf2Lookup(Tf2RosSource(buffer), release)
 
 
 class PendingInputs:
