@@ -632,7 +632,7 @@ def stgnit_loss(
     pred: torch.Tensor, logits: torch.Tensor, batch: GraphBatch, mode_weight: float, normaliser: float | None = None,
     expected_weight: float = 0.0, expected_detach: bool = False, guess_mode: int | None = None,
     guess_weight: float = 1.0, obstacle_weight: float = 0.0, obstacle_radius: float = ModelConfig.obstacle_loss_radius,
-    obstacle_substeps: int = ModelConfig.obstacle_loss_substeps,
+    obstacle_substeps: int = ModelConfig.obstacle_loss_substeps, winner: str = "ade",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Training loss: best-of-K ADE + ``mode_weight`` x cross-entropy of the mode logits to the best
     mode (+ ``expected_weight`` x the expected ADE under the mode probabilities, our option)
@@ -650,10 +650,19 @@ def stgnit_loss(
     :func:`obstacle_penetration` (``obstacle_radius``, ``obstacle_substeps``), on the scored nodes
     whose ground-truth future keeps the clearance (annotations that graze a wall do not pull the
     paths into it).
+    ``winner`` (``ModelConfig.winner``): the mode that best-of-K trains and the cross-entropy targets is the
+    one of least ADE (``"ade"``) or of least ADE + FDE (``"ade_fde"``); either way its ADE is the term.
     Returns the loss and its parts (per scored node, for logging).
     """
-    err = torch.linalg.norm(pred - batch.future.unsqueeze(1), dim=-1).mean(dim=2)  # [B, K, N]
-    best = err.min(dim=1)
+    dist = torch.linalg.norm(pred - batch.future.unsqueeze(1), dim=-1)  # [B, K, T_pred, N]
+    err = dist.mean(dim=2)  # [B, K, N]
+    if winner == "ade":
+        best = err.min(dim=1)
+    elif winner == "ade_fde":
+        idx = (err + dist[:, :, -1]).argmin(dim=1)  # [B, N]
+        best = torch.return_types.min((torch.take_along_dim(err, idx[:, None], dim=1)[:, 0], idx))
+    else:
+        raise ValueError(f"winner must be 'ade' or 'ade_fde', got {winner!r}")
     mask = batch.future_mask.to(err.dtype)
     count = float(mask.sum())
     norm = normaliser if normaliser is not None else max(count, 1.0)

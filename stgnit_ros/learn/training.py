@@ -76,6 +76,7 @@ def batch_loss(
     par: Parallel, rng: np.random.Generator | None, two_pass: bool, expected_weight: float = 0.0,
     expected_detach: bool = False, guess_mode: int | None = None, guess_weight: float = 1.0,
     rotate: bool = True, flip: bool = True, scale_max: float = 1.0, obstacle: tuple[float, float, int] | None = None,
+    winner: str = "ade",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of this rank's ``indices`` of one global batch, normalised by the global count of scored
     pedestrians (so the gradients averaged by DDP equal one process's on the whole batch).
@@ -100,7 +101,8 @@ def batch_loss(
     if obstacle is not None:
         penalty = {"obstacle_weight": obstacle[0], "obstacle_radius": obstacle[1], "obstacle_substeps": obstacle[2]}
     loss, parts = stgnit_loss(pred, logits, batch, mode_weight, normaliser=max(count, 1.0), expected_weight=expected_weight,
-                               expected_detach=expected_detach, guess_mode=guess_mode, guess_weight=guess_weight, **penalty)
+                               expected_detach=expected_detach, guess_mode=guess_mode, guess_weight=guess_weight,
+                               winner=winner, **penalty)
     return loss * par.world, parts
 
 
@@ -239,7 +241,8 @@ def train(
                                      cfg.model.expected_ade_weight if cfg.model.mode_head else 0.0, cfg.model.expected_ade_detach,
                                      cfg.model.guess_mode, cfg.model.guess_loss_weight,
                                      tcfg.augment_rotate, tcfg.augment_flip, tcfg.augment_scale,
-                                     (cfg.model.obstacle_loss_weight, cfg.model.obstacle_loss_radius, cfg.model.obstacle_loss_substeps))
+                                     (cfg.model.obstacle_loss_weight, cfg.model.obstacle_loss_radius, cfg.model.obstacle_loss_substeps),
+                                     cfg.model.winner)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg.grad_clip)

@@ -185,3 +185,25 @@ def test_without_codes_gaps_are_zero_pads_in_the_agent_frame() -> None:
     inputs = model.node_inputs(collate([scene]))[0, :, : hist.shape[1]].numpy()
     np.testing.assert_array_equal(inputs[..., :2][gaps], 0.0)
     assert np.abs(inputs[..., :2][~gaps]).max() > 0.1
+
+
+def test_winner_on_ade_plus_fde() -> None:
+    """``winner="ade_fde"``: best-of-K trains (and the cross-entropy targets) the mode of least ADE + FDE, not the one of
+    least ADE. Mode 0 is closer on average but ends far off; mode 1 ends on the truth."""
+    from stgnit_ros.core.model import stgnit_loss
+
+    hist, fut = _scene(seed=2, n=3)
+    batch = collate([build_scene(hist, prediction_condition(hist), None, fut)])
+    truth = batch.future  # [1, T, N, 2]
+    t = torch.arange(1, 13, dtype=torch.float32)[None, :, None, None] / 12
+    mode0 = truth + torch.tensor([0.0, 1.0]) * t**16 * 3.0  # near until the end, 3 m off at the end
+    mode1 = truth + torch.tensor([1.0, 0.0]) * (1 - t)  # 1 m off early, exact at the end
+    pred = torch.stack([mode0, mode1], dim=1)  # [1, 2, T, N, 2]
+    logits = torch.zeros(1, 2, batch.future.shape[2])
+    ade_parts = stgnit_loss(pred, logits, batch, 0.0)[1]
+    fde_parts = stgnit_loss(pred, logits, batch, 0.0, winner="ade_fde")[1]
+    err = torch.linalg.norm(pred - truth[:, None], dim=-1).mean(dim=2)[0]  # [2, N]
+    mask = batch.future_mask[0]
+    assert (err[0] < err[1])[mask].all()
+    assert ade_parts["ade"] == pytest.approx(float(err[0][mask].mean()), rel=1e-5)
+    assert fde_parts["ade"] == pytest.approx(float(err[1][mask].mean()), rel=1e-5)
