@@ -1,4 +1,5 @@
-"""What the service counts and reports: :class:`Counters` (dropped / skipped input, throttled warnings) and :class:`Health`.
+"""What the service counts and reports: :class:`Counters` (dropped / skipped input, throttled warnings), :class:`Health`
+and its assembly from the service's state (:func:`assemble_health`).
 
 Every observation or message that is not used is counted by reason:
 ``dropped`` for bad input (warned about at most once per ``WARN_THROTTLE_S``
@@ -11,13 +12,29 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from stgnit_ros.core.service import TickResult
+    from stgnit_ros.core.service_config import ServiceConfig
 
 #: A bad-input warning of one reason is logged at most this often (seconds of the service clock).
 WARN_THROTTLE_S = 10.0
 #: Latency samples kept for the p50/p99 figures.
 LATENCY_WINDOW = 200
+
+#: Reasons whose growth since the last health report is named in ``Health.problems`` with an explanation.
+EXPLAINED = {
+    "frame_not_global": "tracks in a frame other than global_frame and no transform source (tf2): not used",
+    "no_transform": "tracks in a frame with no transform to global_frame at their stamp: not used",
+    "refused_new_track": "max_tracks is full of established tracks: new tracks are refused",
+    "over_max_predicted": "more tracks than max_predicted_tracks: the rest get fallback paths",
+    "impossible_jump": "detections implying a move faster than max_speed_mps: rejected",
+}
 
 #: ``log(level, text)`` with a ``logging`` level.
 LogFn = Callable[[int, str], None]
@@ -102,3 +119,49 @@ class Health:
     guess_first: bool = False
     problems: list[str] = field(default_factory=list)
 
+
+def assemble_health(config: ServiceConfig, counters: Counters, reported_dropped: dict[str, int], last: TickResult | None,
+                    latencies_s: Iterable[float], lags_ms: Iterable[float], map_state: str, map_problem: str,
+                    tracks_held: int, deadline_misses: int, ticks: int, missed_ticks: int, ranked: bool,
+                    guess_first: bool) -> Health:
+    """The :class:`Health` of the service now; ``problems`` explains what went wrong since the report whose drop counts
+    were ``reported_dropped`` (a lag beyond ``max_latency_s``, growth of the :data:`EXPLAINED` reasons, the map's problem).
+
+    ``last``: the last tick's result (None before the first); ``latencies_s``: recent tick latencies (s); ``lags_ms``:
+    recent tracker lags (ms); ``map_state``, ``map_problem``: from ``core/maps.py``.
+    """
+    lat = np.asarray(list(latencies_s)) * 1e3
+    lags = np.asarray(list(lags_ms))
+    dropped = counters.dropped
+    n_pred = len(last.ids) if last else 0
+    n_fb = len(last.fallback_ids) if last else 0
+    problems = []
+    lag_p50 = float(np.median(lags)) if len(lags) else math.nan
+    if len(lags) and lag_p50 > config.max_latency_s * 1e3:
+        problems.append(f"tracker stamps lag the clock by {lag_p50 / 1e3:.2f} s, more than max_latency_s = "
+                        f"{config.max_latency_s} s: their detections are dropped (stamp_too_late)")
+    grown = {k: v - reported_dropped.get(k, 0) for k, v in dropped.items()}
+    problems += [f"{EXPLAINED[k]} ({n} since the last report)" for k, n in grown.items() if k in EXPLAINED and n > 0]
+    if map_problem:
+        problems.append(map_problem)
+    return Health(
+        tracks_held=tracks_held,
+        tracks_predicted=n_pred,
+        tracks_waiting=(len(last.scene_ids) - n_pred) if last else 0,
+        obstacle_nodes=len(last.obstacles) if last else 0,
+        latency_p50_ms=float(np.percentile(lat, 50)) if len(lat) else math.nan,
+        latency_p99_ms=float(np.percentile(lat, 99)) if len(lat) else math.nan,
+        deadline_misses=deadline_misses,
+        ticks=ticks,
+        map_state=map_state,
+        dropped=dict(sorted(dropped.items())),
+        skipped=dict(sorted(counters.skipped.items())),
+        tracks_fallback=n_fb,
+        input_lag_ms=lag_p50,
+        missed_ticks=missed_ticks,
+        scene_groups=last.scene_groups if last else 0,
+        global_frame=config.global_frame,
+        ranked=ranked,
+        guess_first=guess_first,
+        problems=problems,
+    )

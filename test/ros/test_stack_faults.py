@@ -341,4 +341,4 @@ def test_made_up_namespaces_do_not_grow_the_state(tiny_checkpoint: Path) -> None
         service.ingest_tracks(TrackUpdate.observations(np.arange(3), walkers(t, 3), t, "map", f"ns{k}"), t)
         if k % 4 == 0:
             service.tick(t + DELAY)
-    assert len(service.buffers.namespaces) <= 2 * 20 + 16 + 3 and len(service._ns_receive_ns) <= 2 * 20 + 16 + 3 + 16
+    assert len(service.buffers.namespaces) <= 2 * 20 + 16 + 3 and len(service.tracks.receive_ns) <= 2 * 20 + 16 + 3 + 16
