@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from stgnit_ros.core.tf_buffer import TfBuffer
-from stgnit_ros.ros.frames import TF_WAIT_S, PendingInputs, Tf2Lookup
+from stgnit_ros.ros.frames import TF_WAIT_S, PendingInputs, Tf2Lookup, tf2_available
 from stgnit_ros.ros.messages import track_markers_message
 from stgnit_ros.ros.node import PredictorNode
 from test.ros.test_node import Harness, model_override, spin_until
@@ -158,3 +158,17 @@ def test_node_drops_and_counts_what_never_gets_a_transform(small_checkpoint: Pat
         assert values["frames"] == "TfBuffer" and "1 did not" in values["transforms"]
     finally:
         harness.close()
+
+
+@pytest.mark.skipif(not tf2_available(), reason="tf2_ros is not importable here (no PyPI wheel): the tf2_ros.Buffer "
+                    "behind the same seam exists only on a ROS install")
+def test_the_tf2_buffer_is_created_with_the_node(small_checkpoint: Path) -> None:
+    """On a ROS install: the lookup reads a ``tf2_ros.Buffer`` made with the node, so it runs on the node's clock
+    (sim time) and tf2 clears it when that clock jumps back (a looping bag). Catches ``tf2_ros.Buffer()`` without a
+    node (wall clock: never cleared)."""
+    predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint))
+    try:
+        buffer = predictor.frame_lookup.source.buffer
+        assert buffer.node is predictor and buffer.clock is predictor.get_clock()
+    finally:
+        predictor.destroy_node()
