@@ -7,7 +7,9 @@
 #
 # [dynamic]: may change while the node runs (ros2 param set, validated; a rejected value says why).
 # The others are read-only (read at configure): changing them needs a restart.
-# autostart (true) is the node's own parameter: set it with the launch argument or -p autostart:=false.
+# autostart (true) is the node's own parameter: set it with the launch argument or -p autostart:=false; under a
+# lifecycle manager set it false (keep this file out of Nav2's params file: Nav2's bringup rewrites every autostart key).
+# bond_heartbeat_period (0.1 s, Nav2's name; 0 = no bond) likewise: the bond with a Nav2 lifecycle manager (docs/node.md).
 /**/stgnit_predictor:
   ros__parameters:
     rate_hz: 2.5                # prediction rate; the period should be a whole number of 0.4 s steps (2.5, 1.25, 0.8333...)
