@@ -298,6 +298,21 @@ def test_reconfigure_applies_tunables(small_checkpoint: Path) -> None:
     assert any("num_modes 3 -> 1" in t for t in log.infos("reconfigured"))
 
 
+def test_a_threshold_that_occupies_the_same_cells_keeps_the_map(small_checkpoint: Path) -> None:
+    """Catches a reconfigured ``occupied_threshold`` that leaves every cell as it was failing (the unchanged grid has
+    no new obstacle nodes to install) or dropping the map: the change applies, the installed map and its nodes stay."""
+    service, _ = make_service(small_checkpoint)
+    values = np.zeros((60, 80), dtype=np.int8)
+    values[:, 40] = 100
+    service.ingest_map(OccupancyMap.from_values(values, 0.1, np.array([-2.0, -3.0]), 65, "map"))
+    grid, nodes = service.map, service.obstacle_nodes
+    assert len(nodes.points) > 0
+    service.reconfigure({"occupied_threshold": 70})  # 100 stays occupied, 0 stays free
+    assert service.config.occupied_threshold == 70
+    assert service.map is grid and service.obstacle_nodes is nodes and len(nodes.points) > 0
+    assert service.predictor.config.obstacles.occupied_threshold == 70
+
+
 @pytest.mark.parametrize(("changes", "reason"), [
     ({"obstacle_distnace": 1.0}, "unknown parameter"),
     ({"model_path": "other.pt"}, "model_path: read-only"),
