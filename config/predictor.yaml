@@ -34,10 +34,17 @@
     max_latency_s: 1.5          # [dynamic] s: tolerated lag of detection stamps behind the clock; older ones are counted (stamp_too_late)
     publish_fallback: true      # [dynamic] tracks the model does not predict get a flagged fallback (ns "fallback", cloud source 1/2)
     fallback_radius_m: 0.5      # [dynamic] m: radius of a stationary fallback (speed unknown)
-    cloud_horizon_s: 4.8        # [dynamic] s: predicted_points holds the positions up to this far ahead (0.4 .. 4.8)
-    cloud_modes: "all"          # [dynamic] predicted_points modes: all, top1 (mode 0: the single guess, or the most likely) or above (probability >= cloud_min_probability)
+    cloud_horizon_s: 1.2        # [dynamic] s: predicted_points holds the positions up to this far ahead (0.4 .. 4.8); an obstacle layer marks them all as obstacles now: near term only
+    cloud_modes: "top1"         # [dynamic] predicted_points modes: all, top1 (mode 0: the single guess, or the most likely) or above (probability >= cloud_min_probability)
     cloud_min_probability: 0.0  # [dynamic] with cloud_modes above; each track's mode 0 is always kept
     cloud_inflation_m: 0.0      # [dynamic] m: > 0 adds a ring of 8 points at this radius around each point
+    cloud_z_m: 0.5              # [dynamic] m: height of the cloud's points, inside the costmap's height band (Nav2's obstacle layer: 0.0 .. 2.0) and away from its bounds
+    cost_grid_horizon_s: 2.4    # [dynamic] s: predicted_costmap (graded OccupancyGrid) holds the positions up to this far ahead
+    cost_grid_decay_s: 1.2      # [dynamic] s: cost of a position t s ahead = cost_grid_max_value * mode probability * exp(-t / cost_grid_decay_s)
+    cost_grid_radius_m: 0.3     # [dynamic] m: cells within this distance of a predicted position take its cost
+    cost_grid_resolution_m: 0.1 # [dynamic] m: cell size of predicted_costmap
+    cost_grid_size_m: 30.0      # [dynamic] m: predicted_costmap covers the predicted positions, at most this on a side
+    cost_grid_max_value: 98     # [dynamic] value of a certain position now (at most 98: Nav2's StaticLayer reads 99 as inscribed, 100 as lethal)
     max_predicted_tracks: 200   # [dynamic] cap on tracks the model predicts per tick (established first); the rest get a fallback
     max_speed_mps: 10.0         # [dynamic] m/s: a detection implying a faster move is rejected (impossible_jump)
     scene_split_m: 50.0         # [dynamic] m: tracks this far from every other are predicted as a scene of their own; 0 = one scene

@@ -68,12 +68,33 @@ class ServiceConfig:
     publish_fallback: bool = _param(True, "tracks in the window the model does not predict get a flagged fallback path "
                                     "(constant velocity, or stationary with fallback_radius_m when the speed is unknown)")
     fallback_radius_m: float = _param(0.5, "m: radius around a stationary fallback", 0.0, 10.0)
-    cloud_horizon_s: float = _param(4.8, "s: predicted points up to this far ahead go into predicted_points", 0.4, 4.8)
-    cloud_modes: str = _param("all", "modes in predicted_points: 'all', 'top1' (mode 0: the single guess, or the most likely) or 'above' "
-                              "(probability >= cloud_min_probability)")
+    cloud_horizon_s: float = _param(
+        1.2, "s: predicted points up to this far ahead go into predicted_points (a costmap's obstacle layer marks every point "
+        "as an obstacle now: the near term only)", 0.4, 4.8,
+    )
+    cloud_modes: str = _param("top1", "modes in predicted_points: 'all', 'top1' (mode 0: the single guess, or the most likely) or "
+                              "'above' (probability >= cloud_min_probability)")
     cloud_min_probability: float = _param(0.0, "with cloud_modes 'above': modes below this probability are left out", 0.0, 1.0)
     cloud_inflation_m: float = _param(0.0, "m: 0 = one point per predicted position; > 0 adds a ring of points at this radius "
                                       "around each", 0.0, 5.0)
+    cloud_z_m: float = _param(
+        0.5, "m: height of the points of predicted_points, inside a costmap's height band and away from its bounds (Nav2's "
+        "obstacle layer keeps 0.0 .. 2.0 by default: a point at z = 0 is lost to any small negative z after a transform)",
+        -10.0, 10.0,
+    )
+    cost_grid_horizon_s: float = _param(2.4, "s: predicted positions up to this far ahead go into predicted_costmap", 0.4, 4.8)
+    cost_grid_decay_s: float = _param(
+        1.2, "s: predicted_costmap cost of a position t s ahead: cost_grid_max_value * mode probability * exp(-t / this)",
+        0.1, 100.0,
+    )
+    cost_grid_radius_m: float = _param(0.3, "m: predicted_costmap cells within this distance of a predicted position take "
+                                       "its cost (a person's extent; the costmap's inflation adds the robot's)", 0.0, 5.0)
+    cost_grid_resolution_m: float = _param(0.1, "m: cell size of predicted_costmap", 0.01, 2.0)
+    cost_grid_size_m: float = _param(30.0, "m: predicted_costmap covers the predicted positions, at most this on a side", 1.0, 500.0)
+    cost_grid_max_value: int = _param(
+        98, "predicted_costmap value of a certain position now (0 .. 98; Nav2's StaticLayer reads 99 as inscribed and 100 as "
+        "lethal, and scales the rest by 254 / 100 with trinary_costmap false)", 1, 98,
+    )
     max_predicted_tracks: int = _param(
         200, "cap on tracks the model predicts per tick, and on fallback paths (bounds the tick's cost whatever arrives): "
         "tracks seen at the most steps first, the rest counted (over_max_predicted, over_max_fallback)", 1, 100000,
@@ -101,7 +122,9 @@ class ServiceConfig:
         "num_modes", "use_obstacles", "obstacle_distance", "max_obstacle_nodes", "occupied_threshold", "use_clustering",
         "stale_timeout_s", "max_latency_s", "track_namespaces", "tick_delay_s", "edge_radius", "obstacle_edge_radius",
         "edge_radius_min_tracks", "publish_fallback", "fallback_radius_m", "cloud_horizon_s", "cloud_modes",
-        "cloud_min_probability", "cloud_inflation_m", "max_predicted_tracks", "max_speed_mps", "scene_split_m",
+        "cloud_min_probability", "cloud_inflation_m", "cloud_z_m", "cost_grid_horizon_s", "cost_grid_decay_s",
+        "cost_grid_radius_m", "cost_grid_resolution_m", "cost_grid_size_m", "cost_grid_max_value",
+        "max_predicted_tracks", "max_speed_mps", "scene_split_m",
         "history_sampling", "history_tolerance_s",
     })
     #: Values of ``cloud_modes``.

@@ -21,10 +21,12 @@ from stgnit_ros.core.service import BadMessage, Health, PredictionService, TickR
 from stgnit_ros.ros.messages import (
     diagnostics_message,
     occupancy_map_from_grid,
+    predicted_cost_message,
     predicted_paths_message,
     predicted_points_message,
     track_update_from_markers,
 )
+from stgnit_ros.ros.typed_output import UNAVAILABLE, load_types, predicted_people_message
 
 NODE_NAME = "stgnit_predictor"
 #: Seconds between ``/diagnostics`` reports (the node's steady timer; the replay's bag-time one).
@@ -43,6 +45,11 @@ class PredictorCallbacks:
         #: Seconds per stage of the last tick: the service's stages and ``messages`` (building both outputs).
         self.tick_timings: dict[str, float] = {}
         self._reported: Health | None = None
+        #: The last tick's ``predicted_costmap`` (OccupancyGrid) and ``predicted_people`` (None without stgnit_msgs).
+        self.costmap: Any = None
+        self.people: Any = None
+        #: The typed output's message classes (``ros/typed_output.py``), or None and why not.
+        self.people_types, self.people_problem = load_types()
 
     def _guard(self, what: str, now_ns: int, fn: Any) -> Any:
         """Run ``fn``; an unexpected error is counted and logged, never raised into the executor."""
@@ -111,6 +118,11 @@ class PredictorCallbacks:
             result = self.service.tick(tick_ns)
             built = time.perf_counter()
             out = result, predicted_paths_message(result, self.lifetime_ns), predicted_points_message(result, self.service.config)
+            self.costmap = predicted_cost_message(result, self.service.config)
+            if self.people_types is not None:
+                self.people = predicted_people_message(result, self.people_types)
+            else:
+                self.service.skipped[UNAVAILABLE] += 1
             self.tick_timings = {**self.service.tick_timings, "messages": time.perf_counter() - built}
             return out
 

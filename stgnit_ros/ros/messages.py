@@ -37,6 +37,7 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.config import STEP_S, T_PRED
+from stgnit_ros.core.cost_grid import CostGrid, tick_cost_grid
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.core.service import ALL_NAMESPACES, BadMessage, Health, ServiceConfig, TickResult, TrackUpdate
 
@@ -49,16 +50,17 @@ LINE_STRIP = 4
 #: CUBE, SPHERE, CYLINDER, MESH_RESOURCE: the marker types that are pedestrians.
 BODY_TYPES = frozenset({1, 2, 3, 10})
 
-#: Namespace of the model's paths of mode ``k`` (published order: 0 = the single guess, or the most likely).
-PATH_NAMESPACE = "stgnit/mode{k}"
+#: Namespace of the model's paths of mode ``k`` of the tracks of source (tracker) namespace ``ns`` (published order:
+#: 0 = the single guess, or the most likely); the marker id is the source id, so (ns, id) is the input identity.
+PATH_NAMESPACE = "stgnit/{ns}/mode{k}"
 PATH_WIDTH_M = 0.06
 #: Marker colour of a model path from its mode probability: ``LOW_COLOUR`` at 0 to ``HIGH_COLOUR`` at 1;
 #: alpha ``ALPHA_MIN + (1 - ALPHA_MIN) * p`` (unranked models give every mode 1/K: all alike).
 LOW_COLOUR = (1.0, 0.85, 0.2)
 HIGH_COLOUR = (0.9, 0.15, 0.05)
 ALPHA_MIN = 0.3
-#: Namespace of the fallback paths (tracks held but not predicted by the model; contract item 4).
-FALLBACK_NAMESPACE = "fallback"
+#: Namespace of the fallback paths of source namespace ``ns`` (tracks held but not predicted by the model).
+FALLBACK_NAMESPACE = "stgnit/{ns}/fallback"
 FALLBACK_COLOUR = (0.55, 0.55, 0.65, 0.8)
 #: Height of the CYLINDER drawn for a stationary fallback (a disc of ``fallback_radius``).
 FALLBACK_DISC_HEIGHT_M = 0.05
@@ -73,7 +75,7 @@ CLOUD_MODES = ServiceConfig.CLOUD_MODES
 #: Points of the ring drawn around a point when it is inflated (``cloud_inflation_m`` > 0, stationary fallbacks).
 RING_POINTS = 8
 #: The ``ServiceConfig`` fields that shape ``predicted_points``.
-_CLOUD_FIELDS = ("cloud_horizon_s", "cloud_modes", "cloud_min_probability", "cloud_inflation_m")
+_CLOUD_FIELDS = ("cloud_horizon_s", "cloud_modes", "cloud_min_probability", "cloud_inflation_m", "cloud_z_m")
 
 #: ``predicted_points`` layout (28-byte little-endian points): x, y, z, t (float32, s ahead of the stamp),
 #: probability (float32), track_id (uint32), mode (uint8), source (uint8: 0 model, 1 fallback cv, 2 fallback stationary).
@@ -245,7 +247,7 @@ def mode_probabilities(result: TickResult) -> np.ndarray:
 
 
 def fallbacks(result: TickResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The fallback tracks of ``result``: ``(ids [F], paths [T_PRED, F, 2], source [F] uint8, radius [F])``."""
+    """The fallback tracks of ``result``: ``(source ids [F], paths [T_PRED, F, 2], source [F] uint8, radius [F])``."""
     ids = np.asarray(result.fallback_ids, dtype=np.int64).reshape(-1)
     n = len(ids)
     paths = np.asarray(result.fallback_paths, dtype=np.float64).reshape(T_PRED, n, 2)
@@ -296,16 +298,42 @@ def marker_copy(marker: Marker) -> Marker:
     return out
 
 
+def path_namespace(source_ns: str, mode: int) -> str:
+    """Marker namespace of the model's mode ``mode`` paths of the tracks of tracker namespace ``source_ns``."""
+    return PATH_NAMESPACE.format(ns=source_ns, k=mode)
+
+
+def fallback_namespace(source_ns: str) -> str:
+    """Marker namespace of the fallback paths of the tracks of tracker namespace ``source_ns``."""
+    return FALLBACK_NAMESPACE.format(ns=source_ns)
+
+
+def parse_output_namespace(ns: str) -> tuple[str, int] | None:
+    """``(source namespace, mode)`` of a ``predicted_paths`` marker namespace (mode -1 = fallback); None if not ours."""
+    if not ns.startswith("stgnit/"):
+        return None
+    source, _, last = ns[len("stgnit/"):].rpartition("/")
+    if last == "fallback":
+        return source, -1
+    if last.startswith("mode") and last[4:].isdigit():
+        return source, int(last[4:])
+    return None
+
+
 def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray:
     """The model's paths and the fallbacks of one tick, as RViz markers.
 
-    Model: one LINE_STRIP per track and mode (ns ``stgnit/mode<k>``, id = track id, 12 points: point ``j`` is
-    the position at ``header.stamp + (j + 1) * 0.4 s``), coloured by the mode probability
-    (:func:`probability_colour`). Fallbacks (ns ``fallback``, id = track id): a LINE_STRIP for constant
+    Identity: each marker is named by its track's source (tracker) identity: ns ``stgnit/<source ns>/mode<k>``
+    or ``stgnit/<source ns>/fallback``, id = the source id, so two trackers that both number from 1 do not
+    replace each other's markers (the cloud and the typed output carry the output ``track_id``).
+
+    Model: one LINE_STRIP per track and mode (12 points: point ``j`` is the position at ``header.stamp + (j + 1) *
+    0.4 s``), coloured by the mode probability (:func:`probability_colour`). Fallbacks: a LINE_STRIP for constant
     velocity, a flat CYLINDER of diameter ``2 * fallback_radius`` at the last position for a stationary one.
-    Tracks withdrawn since the previous tick get DELETE markers in every namespace; a fallback track gets
-    DELETEs in the mode namespaces (a track the model stops predicting keeps no stale model path; the other
-    way round, its fallback marker goes with ``lifetime_ns``). ``lifetime_ns`` removes everything if the node stops.
+    Tracks withdrawn since the previous tick get DELETE markers in every namespace of their source; a fallback
+    track gets DELETEs in its mode namespaces (a track the model stops predicting keeps no stale model path; the
+    other way round, its fallback marker goes with ``lifetime_ns``). ``lifetime_ns`` removes everything if the
+    node stops.
 
     For speed (a tick builds K x P markers) the markers of one mode are shallow copies of one template: they
     share their header, pose, scale and lifetime objects (read-only use, as in publishing, is unaffected).
@@ -315,38 +343,49 @@ def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray
     markers = []
     n_modes = result.paths.shape[0]
     ids = [int(i) for i in result.ids.tolist()]
-    withdrawn = [int(i) for i in result.withdrawn_ids.tolist()]
+    sources = [str(n) for n in np.asarray(result.namespaces, dtype=object).tolist()]
+    withdrawn = list(zip([str(n) for n in np.asarray(result.withdrawn_namespaces, dtype=object).tolist()],
+                         [int(i) for i in result.withdrawn_ids.tolist()]))
     fb_ids, fb_paths, fb_source, fb_radius = fallbacks(result)
-    fb_list = [int(i) for i in fb_ids.tolist()]
+    fb_keys = list(zip([str(n) for n in np.asarray(result.fallback_namespaces, dtype=object).reshape(-1).tolist()],
+                       [int(i) for i in fb_ids.tolist()]))
     xy = result.paths.transpose(0, 2, 1, 3).tolist()  # [K][P][T][2] Python floats
     colours = probability_colour(mode_probabilities(result)).tolist()  # [K][P][4]
+    names: dict[tuple[str, int], str] = {}
 
-    def deletes(ns: str, track_ids: list[int]) -> None:
-        gone = Marker(header=header, ns=ns, id=0, action=DELETE)
-        for track_id in track_ids:
+    def name(source_ns: str, mode: int) -> str:
+        key = (source_ns, mode)
+        if key not in names:
+            names[key] = fallback_namespace(source_ns) if mode < 0 else path_namespace(source_ns, mode)
+        return names[key]
+
+    def deletes(mode: int, keys: list[tuple[str, int]]) -> None:
+        gone = Marker(header=header, ns="", id=0, action=DELETE)
+        for source_ns, track_id in keys:
             m = marker_copy(gone)
+            m.ns = name(source_ns, mode)
             m.id = track_id
             markers.append(m)
 
     for k in range(n_modes):
-        ns = PATH_NAMESPACE.format(k=k)
-        template = Marker(header=header, ns=ns, id=0, type=LINE_STRIP, action=ADD, lifetime=lifetime)
+        template = Marker(header=header, ns="", id=0, type=LINE_STRIP, action=ADD, lifetime=lifetime)
         template.pose.orientation.w = 1.0
         template.scale.x = PATH_WIDTH_M
-        for track_id, path, (r, g, b, a) in zip(ids, xy[k], colours[k]):
+        for track_id, source_ns, path, (r, g, b, a) in zip(ids, sources, xy[k], colours[k]):
             m = marker_copy(template)
+            m.ns = name(source_ns, k)
             m.id = track_id
             m.color = ColorRGBA(r=r, g=g, b=b, a=a)
             m.points = ground_points(path)
             markers.append(m)
-        deletes(ns, withdrawn + fb_list)
+        deletes(k, withdrawn + fb_keys)
     colour = ColorRGBA(r=FALLBACK_COLOUR[0], g=FALLBACK_COLOUR[1], b=FALLBACK_COLOUR[2], a=FALLBACK_COLOUR[3])
-    line = Marker(header=header, ns=FALLBACK_NAMESPACE, id=0, type=LINE_STRIP, action=ADD, lifetime=lifetime, color=colour)
+    line = Marker(header=header, ns="", id=0, type=LINE_STRIP, action=ADD, lifetime=lifetime, color=colour)
     line.pose.orientation.w = 1.0
     line.scale.x = PATH_WIDTH_M
-    disc = Marker(header=header, ns=FALLBACK_NAMESPACE, id=0, type=CYLINDER, action=ADD, lifetime=lifetime, color=colour)
+    disc = Marker(header=header, ns="", id=0, type=CYLINDER, action=ADD, lifetime=lifetime, color=colour)
     fb_xy = fb_paths.transpose(1, 0, 2).tolist()  # [F][T][2]
-    for track_id, path, source, radius in zip(fb_list, fb_xy, fb_source.tolist(), fb_radius.tolist()):
+    for (source_ns, track_id), path, source, radius in zip(fb_keys, fb_xy, fb_source.tolist(), fb_radius.tolist()):
         if source == SOURCE_FALLBACK_STATIONARY:
             m = marker_copy(disc)
             m.pose = Pose(position=Point(x=path[0][0], y=path[0][1], z=FALLBACK_DISC_HEIGHT_M / 2), orientation=Quaternion(w=1.0))
@@ -354,9 +393,10 @@ def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray
         else:
             m = marker_copy(line)
             m.points = ground_points(path)
+        m.ns = name(source_ns, -1)
         m.id = track_id
         markers.append(m)
-    deletes(FALLBACK_NAMESPACE, withdrawn)
+    deletes(-1, withdrawn)
     return MarkerArray(markers=markers)
 
 
@@ -375,6 +415,7 @@ def predicted_points(result: TickResult, config: ServiceConfig | None = None) ->
     - ``cloud_horizon_s``: future steps with ``t <= cloud_horizon_s`` (at least the first);
     - ``cloud_modes``: ``all`` published modes, ``top1`` (mode 0: the single guess, or the most likely), or ``above``: modes with
       probability >= ``cloud_min_probability``, and always each track's mode 0 (nobody leaves the cloud);
+    - ``cloud_z_m``: every point's height (inside the costmap's height band);
     - ``cloud_inflation_m`` > 0: each point also gets a ring of ``RING_POINTS`` points at that radius; stationary
       fallbacks get one at ``max(cloud_inflation_m, fallback_radius)`` in any case.
 
@@ -394,14 +435,14 @@ def predicted_points(result: TickResult, config: ServiceConfig | None = None) ->
     xy = result.paths[kk, :steps, pp]  # [M, S, 2]
     model["x"], model["y"], model["t"] = xy[..., 0], xy[..., 1], t[None]
     model["probability"] = prob[kk, pp][:, None]
-    model["track_id"] = result.ids.astype(np.uint32)[pp][:, None]
+    model["track_id"] = np.asarray(result.output_ids, dtype=np.int64).astype(np.uint32)[pp][:, None]
     model["mode"] = kk.astype(np.uint8)[:, None]
     model["source"] = SOURCE_MODEL
     fb_ids, fb_paths, fb_source, fb_radius = fallbacks(result)
     fb = np.zeros((len(fb_ids), steps), dtype=POINT_DTYPE)
     fb_xy = fb_paths[:steps].transpose(1, 0, 2)  # [F, S, 2]
     fb["x"], fb["y"], fb["t"], fb["probability"] = fb_xy[..., 0], fb_xy[..., 1], t[None], 1.0
-    fb["track_id"] = fb_ids.astype(np.uint32)[:, None]
+    fb["track_id"] = np.asarray(result.fallback_output_ids, dtype=np.int64).astype(np.uint32).reshape(-1)[:, None]
     fb["source"] = fb_source[:, None]
     inflation = shape["cloud_inflation_m"]
     radius = np.concatenate([
@@ -418,6 +459,7 @@ def predicted_points(result: TickResult, config: ServiceConfig | None = None) ->
         ring[:] = centres[ringed][:, None]
         ring["x"] = centres["x"][ringed, None] + radius[ringed, None] * np.cos(angles)[None]
         ring["y"] = centres["y"][ringed, None] + radius[ringed, None] * np.sin(angles)[None]
+    out["z"] = shape["cloud_z_m"]
     return out
 
 
@@ -427,10 +469,20 @@ def predicted_points_message(result: TickResult, config: ServiceConfig | None = 
     ``header.frame_id`` = ``result.frame_id`` (the global frame, also for an empty cloud), ``header.stamp`` =
     the prediction stamp; height 1, dense, little endian, ``row_step = point_step * width``.
     """
-    pts = predicted_points(result, config)
+    return points_message(predicted_points(result, config), result.frame_id, result.stamp_ns)
+
+
+def empty_cloud_message(frame_id: str, stamp_ns: int) -> PointCloud2:
+    """An empty ``predicted_points`` (the layout of :data:`POINT_DTYPE`, no points): published when the node stops
+    predicting, so a costmap source's last cloud holds nobody."""
+    return points_message(np.zeros(0, dtype=POINT_DTYPE), frame_id, stamp_ns)
+
+
+def points_message(pts: np.ndarray, frame_id: str, stamp_ns: int) -> PointCloud2:
+    """``sensor_msgs/PointCloud2`` of the structured points ``pts`` (:data:`POINT_DTYPE`)."""
     fields = [PointField(name=name, offset=POINT_DTYPE.fields[name][1], datatype=dt, count=1) for name, dt in _POINT_FIELDS]
     return PointCloud2(
-        header=Header(frame_id=result.frame_id, stamp=ns_to_stamp(result.stamp_ns)),
+        header=Header(frame_id=frame_id, stamp=ns_to_stamp(stamp_ns)),
         height=1,
         width=len(pts),
         fields=fields,
@@ -442,6 +494,38 @@ def predicted_points_message(result: TickResult, config: ServiceConfig | None = 
     )
 
 
+def predicted_cost_message(result: TickResult, config: ServiceConfig | None = None) -> OccupancyGrid:
+    """``nav_msgs/OccupancyGrid`` ``predicted_costmap``: the graded predicted cost of one tick (``core/cost_grid.py``),
+    in ``result.frame_id`` (global_frame) at the prediction stamp; 0 = free, up to ``cost_grid_max_value``."""
+    grid = tick_cost_grid(result, config if config is not None else ServiceConfig())
+    return cost_grid_message(grid, result.stamp_ns, result.frame_id)
+
+
+def cost_grid_message(grid: CostGrid, stamp_ns: int, frame_id: str) -> OccupancyGrid:
+    """:class:`~stgnit_ros.core.cost_grid.CostGrid` -> ``nav_msgs/OccupancyGrid`` (row-major from the origin cell)."""
+    msg = OccupancyGrid()
+    msg.header = Header(frame_id=frame_id, stamp=ns_to_stamp(stamp_ns))
+    height, width = grid.values.shape
+    msg.info.map_load_time = ns_to_stamp(stamp_ns)
+    msg.info.resolution = float(grid.resolution)
+    msg.info.width, msg.info.height = int(width), int(height)
+    msg.info.origin.position.x, msg.info.origin.position.y = (float(v) for v in grid.origin)
+    msg.info.origin.orientation.w = 1.0
+    msg.data = array.array("b", np.ascontiguousarray(grid.values, dtype=np.int8).tobytes())
+    return msg
+
+
+def empty_cost_message(stamp_ns: int, frame_id: str, like: Any = None) -> OccupancyGrid:
+    """A free ``predicted_costmap`` (published when the node stops predicting): the geometry of ``like`` (the last grid
+    published) if given, else one cell at the origin."""
+    if like is None:
+        return cost_grid_message(CostGrid(np.zeros((1, 1), dtype=np.int8), np.zeros(2), 0.1), stamp_ns, frame_id)
+    msg = copy.deepcopy(like)
+    msg.header = Header(frame_id=frame_id, stamp=ns_to_stamp(stamp_ns))
+    msg.data = array.array("b", bytes(len(like.data)))
+    return msg
+
+
 def cloud_points(msg: Any) -> np.ndarray:
     """Decode a little-endian ``PointCloud2`` into a structured array (one field per PointField)."""
     dtype = np.dtype(
@@ -451,12 +535,24 @@ def cloud_points(msg: Any) -> np.ndarray:
     return np.frombuffer(bytes(msg.data), dtype=dtype, count=msg.width * msg.height)
 
 
-def path_markers_to_arrays(msg: Any) -> dict[tuple[int, int], np.ndarray]:
-    """Read ``predicted_paths`` back: ``{(mode, track id): [T_PRED, 2]}`` of its ADD markers."""
+def path_markers_to_arrays(msg: Any, source_ns: str | None = None) -> dict[tuple[int, int], np.ndarray]:
+    """Read ``predicted_paths`` back: ``{(mode, source id): [T_PRED, 2]}`` of its model ADD markers (of the source
+    namespace ``source_ns``; None = every namespace, where two trackers' equal ids would collide)."""
     out = {}
     for m in msg.markers:
-        if m.action == ADD and m.ns.startswith("stgnit/mode"):
-            out[(int(m.ns[len("stgnit/mode"):]), int(m.id))] = np.array([[p.x, p.y] for p in m.points], dtype=np.float64)
+        parsed = parse_output_namespace(str(m.ns)) if m.action == ADD else None
+        if parsed is not None and parsed[1] >= 0 and (source_ns is None or parsed[0] == source_ns):
+            out[(parsed[1], int(m.id))] = np.array([[p.x, p.y] for p in m.points], dtype=np.float64)
+    return out
+
+
+def path_markers_by_source(msg: Any) -> dict[tuple[str, int, int], np.ndarray]:
+    """``{(source namespace, source id, mode): [T_PRED, 2]}`` of the model ADD markers of ``predicted_paths``."""
+    out = {}
+    for m in msg.markers:
+        parsed = parse_output_namespace(str(m.ns)) if m.action == ADD else None
+        if parsed is not None and parsed[1] >= 0:
+            out[(parsed[0], int(m.id), parsed[1])] = np.array([[p.x, p.y] for p in m.points], dtype=np.float64)
     return out
 
 

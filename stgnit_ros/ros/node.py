@@ -47,7 +47,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.task import Future
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
-from visualization_msgs.msg import MarkerArray
+from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.config import STEP_S
 from stgnit_ros.core.service import PredictionService
@@ -56,7 +56,7 @@ from stgnit_ros.ros.clock_monitor import ClockMonitor, ClockState
 from stgnit_ros.ros.frames import NO_TF2, TF_WAIT_S, PendingInputs, Tf2Lookup, TransformSource, make_tf2_lookup
 from stgnit_ros.ros.inputs import POSES_TOPIC, track_update_from_pose_array
 from stgnit_ros.ros.map_worker import MapWorker
-from stgnit_ros.ros.messages import ns_to_stamp
+from stgnit_ros.ros.messages import DELETEALL, empty_cloud_message, empty_cost_message, ns_to_stamp
 from stgnit_ros.ros.parameters import (
     AUTOSTART,
     BOND_HEARTBEAT_PERIOD,
@@ -66,6 +66,7 @@ from stgnit_ros.ros.parameters import (
     read_config,
     unknown_overrides,
 )
+from stgnit_ros.ros.typed_output import TOPIC as PEOPLE_TOPIC
 
 #: Seconds (wall) after start at which the graph is checked for another node of the same name.
 DUPLICATE_CHECK_DELAY_S = 2.0
@@ -122,6 +123,7 @@ class PredictorNode(LifecycleNode):
         self.callbacks: PredictorCallbacks | None = None
         self.configure_error: str | None = None
         self.paths_pub = self.points_pub = None
+        self.costmap_pub = self.people_pub = None
         self.timer = None
         self._inputs: list[Any] = []
         self.map_worker: MapWorker | None = None
@@ -181,6 +183,11 @@ class PredictorNode(LifecycleNode):
         self.clock_monitor = ClockMonitor(self.period_ns)
         self.paths_pub = self.create_lifecycle_publisher(MarkerArray, "predicted_paths", OUTPUT_QOS)
         self.points_pub = self.create_lifecycle_publisher(PointCloud2, "predicted_points", OUTPUT_QOS)
+        self.costmap_pub = self.create_lifecycle_publisher(OccupancyGrid, "predicted_costmap", MAP_QOS)
+        if self.callbacks.people_types is not None:
+            self.people_pub = self.create_lifecycle_publisher(self.callbacks.people_types["PredictedPeople"], PEOPLE_TOPIC, OUTPUT_QOS)
+        else:
+            self.get_logger().warning(self.callbacks.people_problem)
         if self._transform_source is not None:
             self.frame_lookup = Tf2Lookup(self._transform_source)
         else:
@@ -291,6 +298,7 @@ class PredictorNode(LifecycleNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_activity()
+        self._publish_nobody()
         if self.map_worker is not None:
             self.map_worker.cancel()  # a map converting now is not installed while inactive (re-received on activate)
         self.get_logger().info("inactive: not predicting")
@@ -301,10 +309,11 @@ class PredictorNode(LifecycleNode):
         if self.map_worker is not None:
             self.map_worker.stop()
             self.map_worker = None
-        for pub in (self.paths_pub, self.points_pub):
+        for pub in (self.paths_pub, self.points_pub, self.costmap_pub, self.people_pub):
             if pub is not None:
                 self.destroy_lifecycle_publisher(pub)
         self.paths_pub = self.points_pub = None
+        self.costmap_pub = self.people_pub = None
         if self.frame_lookup is not None:
             self.frame_lookup.close()
             self.frame_lookup = None
@@ -506,6 +515,21 @@ class PredictorNode(LifecycleNode):
             _, paths, points = out
             self._publish(self.paths_pub, paths)
             self._publish(self.points_pub, points)
+            self._publish(self.costmap_pub, self.callbacks.costmap)
+            if self.callbacks.people is not None:
+                self._publish(self.people_pub, self.callbacks.people)
+
+    def _publish_nobody(self) -> None:
+        """Before the outputs go inactive: an empty cloud, a free cost grid and a DELETEALL of the markers, so a
+        costmap or RViz holds no prediction of a node that stopped predicting."""
+        callbacks = self.callbacks
+        if callbacks is None:
+            return
+        frame, now = callbacks.service.config.global_frame, self._now_ns()
+        self._publish(self.points_pub, empty_cloud_message(frame, now))
+        self._publish(self.costmap_pub, empty_cost_message(now, frame, callbacks.costmap))
+        self._publish(self.paths_pub, MarkerArray(markers=[Marker(header=Header(frame_id=frame, stamp=ns_to_stamp(now)),
+                                                                  action=DELETEALL)]))
 
     # --- monitoring -----------------------------------------------------------------------------------------------------
 
@@ -562,6 +586,8 @@ class PredictorNode(LifecycleNode):
         source = "tf2" if self._transform_source is None else type(self._transform_source).__name__
         extra = {"lifecycle state": state, "clock": f"{_LEVELS[clock.level]}: {clock.text}",
                  "frames": source if self.frame_lookup is not None else NO_TF2}
+        if self.callbacks is not None:
+            extra["typed output"] = PEOPLE_TOPIC if self.callbacks.people_types is not None else self.callbacks.people_problem
         if self.frame_lookup is not None:
             misses = ", ".join(f"{k} {v}" for k, v in sorted(self.frame_lookup.misses.items())) or "none"
             extra["transforms"] = (f"at each detection's stamp, no extrapolation; held for a late transform (at most "

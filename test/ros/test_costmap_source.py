@@ -74,29 +74,30 @@ def test_cloud_reaches_a_nav2_style_subscriber_and_follows_live_shaping(tiny_che
 
         def predicted(cloud: PointCloud2) -> bool:
             pts = cloud_points(cloud)
-            return set(pts["track_id"][pts["source"] == 0].tolist()) == {1, 2, 3}
+            return len(set(pts["track_id"][pts["source"] == 0].tolist())) == 3
 
         assert spin_until(executor, lambda: any(predicted(c) for c in clouds), 15.0, publish)
         cloud = next(c for c in clouds if predicted(c))
         pts = cloud_points(cloud)
-        assert cloud.header.frame_id == "map" and np.isfinite(pts["x"]).all() and (pts["z"] == 0).all()
-        assert set(pts["mode"][pts["source"] == 0].tolist()) == {0, 1, 2} and np.isclose(pts["t"].max(), 4.8)
+        assert cloud.header.frame_id == "map" and np.isfinite(pts["x"]).all() and (pts["z"] == 0.5).all()  # cloud_z_m
+        # the costmap defaults: the near term of the top mode only (an obstacle layer marks every point as an obstacle now)
+        assert set(pts["mode"][pts["source"] == 0].tolist()) == {0} and np.isclose(pts["t"].max(), 1.2)
         stamp = stamp_to_ns(cloud.header.stamp)  # the prediction stamp, shared with the paths of that tick
         assert spin_until(executor, lambda: any(m.markers and stamp_to_ns(m.markers[0].header.stamp) == stamp for m in paths),
                           3.0, publish)
 
-        result = predictor.set_parameters([Parameter("cloud_modes", value="top1"), Parameter("cloud_horizon_s", value=1.6)])
+        result = predictor.set_parameters([Parameter("cloud_modes", value="all"), Parameter("cloud_horizon_s", value=2.0)])
         assert all(r.successful for r in result), [r.reason for r in result]
         n_before = len(clouds)
 
         def shaped(c: PointCloud2) -> bool:
             p = cloud_points(c)
             model = p[p["source"] == 0]
-            return len(model) > 0 and set(model["mode"].tolist()) == {0} and float(p["t"].max()) <= 1.6 + 1e-6
+            return len(model) > 0 and set(model["mode"].tolist()) == {0, 1, 2} and np.isclose(float(p["t"].max()), 2.0)
 
         assert spin_until(executor, lambda: any(shaped(c) for c in clouds[n_before:]), 5.0, publish)
         p = cloud_points(next(c for c in clouds[n_before:] if shaped(c)))
-        assert set(p["track_id"][p["source"] == 0].tolist()) <= {1, 2, 3} and len(p[p["source"] == 0]) <= 3 * 4
+        assert len(set(p["track_id"][p["source"] == 0].tolist())) == 3 and len(p[p["source"] == 0]) == 3 * 3 * 5
         rejected = predictor.set_parameters([Parameter("cloud_modes", value="best")])
         assert not rejected[0].successful and "cloud_modes" in rejected[0].reason
     finally:

@@ -206,9 +206,9 @@ def test_predicted_paths_message() -> None:
     adds = [m for m in msg.markers if m.action == Marker.ADD]
     deletes = [m for m in msg.markers if m.action == Marker.DELETE]
     assert len(adds) == 6 and all(m.type == Marker.LINE_STRIP and len(m.points) == 12 for m in adds)
-    assert {(m.ns, m.id) for m in adds} == {(f"stgnit/mode{k}", i) for k in range(3) for i in (4, 9)}
+    assert {(m.ns, m.id) for m in adds} == {(f"stgnit/people/mode{k}", i) for k in range(3) for i in (4, 9)}
     # withdrawn track 2 goes from every namespace; tracks that are published get no DELETE
-    assert {(m.ns, m.id) for m in deletes} == {(f"stgnit/mode{k}", 2) for k in range(3)} | {("fallback", 2)}
+    assert {(m.ns, m.id) for m in deletes} == {(f"stgnit/people/mode{k}", 2) for k in range(3)} | {("stgnit/people/fallback", 2)}
     assert all(m.header.frame_id == "map" and stamp_to_ns(m.header.stamp) == 42_400_000_000 for m in msg.markers)
     assert all(m.lifetime.sec == 1 for m in adds)
     back = path_markers_to_arrays(msg)
@@ -259,30 +259,32 @@ def test_marker_colour_follows_the_mode_probability() -> None:
     ranked = predicted_paths_message(tick_result(probabilities=prob), 1_000_000_000)
     colour = {(m.ns, m.id): m.color for m in ranked.markers if m.action == Marker.ADD}
     for p, i in enumerate((4, 9)):
-        a = [colour[(f"stgnit/mode{k}", i)].a for k in range(3)]
-        g = [colour[(f"stgnit/mode{k}", i)].g for k in range(3)]
+        a = [colour[(f"stgnit/people/mode{k}", i)].a for k in range(3)]
+        g = [colour[(f"stgnit/people/mode{k}", i)].g for k in range(3)]
         assert a[0] > a[1] > a[2] and g[0] < g[1] < g[2]  # likelier: more opaque, redder
         np.testing.assert_allclose(a, 0.3 + 0.7 * prob[:, p], rtol=1e-6)
-    assert colour[("stgnit/mode0", 4)].a > colour[("stgnit/mode0", 9)].a
+    assert colour[("stgnit/people/mode0", 4)].a > colour[("stgnit/people/mode0", 9)].a
 
 
 def test_fallback_markers() -> None:
     result = tick_result(fallback=[(21, "cv", CV_PATH, 0.0), (22, "stationary", STILL_PATH, 0.5)])
     result.withdrawn_ids = np.array([2, 30], dtype=np.int64)
+    result.withdrawn_namespaces = np.array(["people", "people"], dtype=object)
     msg = predicted_paths_message(result, 1_000_000_000)
-    fb = {m.id: m for m in msg.markers if m.ns == "fallback" and m.action == Marker.ADD}
+    fb = {m.id: m for m in msg.markers if m.ns == "stgnit/people/fallback" and m.action == Marker.ADD}
     assert set(fb) == {21, 22}
     assert fb[21].type == Marker.LINE_STRIP and [(q.x, q.y) for q in fb[21].points] == [tuple(x) for x in CV_PATH.tolist()]
     disc = fb[22]
     assert disc.type == Marker.CYLINDER and disc.scale.x == disc.scale.y == 1.0 and 0 < disc.scale.z < 0.2
     assert (disc.pose.position.x, disc.pose.position.y) == (5.0, 5.0) and disc.pose.orientation.w == 1.0
     assert all(m.header.frame_id == "map" and m.lifetime.sec == 1 for m in fb.values())
-    assert not any(m.ns.startswith("stgnit/") and m.action == Marker.ADD and m.id in (21, 22) for m in msg.markers)
+    assert not any("/mode" in m.ns and m.action == Marker.ADD and m.id in (21, 22) for m in msg.markers)
     deletes = {(m.ns, m.id) for m in msg.markers if m.action == Marker.DELETE}
-    assert {("fallback", 2), ("fallback", 30)} <= deletes and {(f"stgnit/mode{k}", i) for k in range(3) for i in (2, 30)} <= deletes
+    fbns = "stgnit/people/fallback"
+    assert {(fbns, 2), (fbns, 30)} <= deletes and {(f"stgnit/people/mode{k}", i) for k in range(3) for i in (2, 30)} <= deletes
     # a track now a fallback loses its model paths at once; a model-predicted track has no DELETE anywhere
-    assert {(f"stgnit/mode{k}", i) for k in range(3) for i in (21, 22)} <= deletes
-    assert not {("fallback", 21), ("fallback", 22)} & deletes and not {i for _, i in deletes} & {4, 9}
+    assert {(f"stgnit/people/mode{k}", i) for k in range(3) for i in (21, 22)} <= deletes
+    assert not {(fbns, 21), (fbns, 22)} & deletes and not {i for _, i in deletes} & {4, 9}
 
 
 def nav2_read_float(msg, name: str) -> np.ndarray:
@@ -297,7 +299,7 @@ def nav2_read_float(msg, name: str) -> np.ndarray:
 @pytest.mark.parametrize("ids", [(4, 9), ()], ids=["tracks", "empty"])
 def test_cloud_is_what_the_nav2_observation_buffer_reads(ids) -> None:
     result = tick_result(ids=ids, fallback=[(21, "cv", CV_PATH, 0.0)] if ids else [])
-    msg = predicted_points_message(result)
+    msg = predicted_points_message(result, cloud_config(cloud_modes="all", cloud_horizon_s=4.8))
     assert msg.header.frame_id == "map" and stamp_to_ns(msg.header.stamp) == result.stamp_ns  # also for an empty cloud
     offsets = {f.name: (f.offset, f.datatype, f.count) for f in msg.fields}
     assert [offsets[c] for c in "xyz"] == [(0, PointField.FLOAT32, 1), (4, PointField.FLOAT32, 1), (8, PointField.FLOAT32, 1)]
@@ -309,7 +311,7 @@ def test_cloud_is_what_the_nav2_observation_buffer_reads(ids) -> None:
     back = as_rosbags(msg, "sensor_msgs/msg/PointCloud2")  # serialises as a valid CDR PointCloud2
     assert back.width == msg.width and back.header.frame_id == "map" and bytes(back.data) == bytes(msg.data)
     x, y, z = (nav2_read_float(msg, c) for c in "xyz")
-    assert np.isfinite(np.stack([x, y, z])).all() and (z == 0).all()  # inside Nav2's default per-source height band [0, 0]
+    assert np.isfinite(np.stack([x, y, z])).all() and (z == 0.5).all()  # cloud_z_m
     if ids:
         expected = np.concatenate([result.paths.transpose(0, 2, 1, 3).reshape(-1, 2), CV_PATH])
         np.testing.assert_allclose(np.stack([x, y], 1), expected, rtol=1e-6, atol=1e-6)
@@ -318,7 +320,7 @@ def test_cloud_is_what_the_nav2_observation_buffer_reads(ids) -> None:
 def test_predicted_points_cloud_fields() -> None:
     prob = np.array([[0.6, 0.5], [0.4, 0.5]])
     result = tick_result(n_modes=2, probabilities=prob, fallback=[(21, "cv", CV_PATH, 0.0), (22, "stationary", STILL_PATH, 0.5)])
-    msg = predicted_points_message(result)
+    msg = predicted_points_message(result, cloud_config(cloud_modes="all", cloud_horizon_s=4.8))
     assert [(f.name, f.datatype) for f in msg.fields] == [
         ("x", PointField.FLOAT32), ("y", PointField.FLOAT32), ("z", PointField.FLOAT32), ("t", PointField.FLOAT32),
         ("probability", PointField.FLOAT32), ("track_id", PointField.UINT32), ("mode", PointField.UINT8), ("source", PointField.UINT8),
@@ -344,12 +346,12 @@ def test_predicted_points_cloud_fields() -> None:
 
 def test_cloud_horizon() -> None:
     result = tick_result(fallback=[(21, "cv", CV_PATH, 0.0)])
-    full = cloud_points(predicted_points_message(result, cloud_config(cloud_horizon_s=4.8)))
-    short = cloud_points(predicted_points_message(result, cloud_config(cloud_horizon_s=2.0)))
+    full = cloud_points(predicted_points_message(result, cloud_config(cloud_horizon_s=4.8, cloud_modes="all")))
+    short = cloud_points(predicted_points_message(result, cloud_config(cloud_horizon_s=2.0, cloud_modes="all")))
     assert len(full) == (3 * 2 + 1) * 12 and len(short) == (3 * 2 + 1) * 5
     assert np.isclose(full["t"].max(), 4.8) and np.isclose(short["t"].max(), 2.0)
     np.testing.assert_array_equal(short, full[np.isin(full["t"], short["t"])])  # the same points, cut at the horizon
-    assert len(cloud_points(predicted_points_message(result, cloud_config(cloud_horizon_s=0.4)))) == 3 * 2 + 1
+    assert len(cloud_points(predicted_points_message(result, cloud_config(cloud_horizon_s=0.4, cloud_modes="all")))) == 3 * 2 + 1
 
 
 def test_cloud_modes() -> None:
@@ -357,7 +359,7 @@ def test_cloud_modes() -> None:
     result = tick_result(probabilities=prob, fallback=[(21, "cv", CV_PATH, 0.0)])
 
     def modes(**values) -> set[tuple[int, int]]:
-        pts = cloud_points(predicted_points_message(result, cloud_config(**values)))
+        pts = cloud_points(predicted_points_message(result, cloud_config(cloud_horizon_s=4.8, **values)))
         return {(int(i), int(k)) for i, k, s in zip(pts["track_id"], pts["mode"], pts["source"]) if s == 0} | (
             {"fallback"} if (pts["source"] == 1).any() else set())
 
@@ -376,9 +378,9 @@ def test_cloud_modes() -> None:
 
 def test_cloud_inflation() -> None:
     result = tick_result(ids=(4,), n_modes=1, fallback=[(22, "stationary", STILL_PATH, 0.5)])
-    plain = cloud_points(predicted_points_message(result, cloud_config(cloud_inflation_m=0.0)))
+    plain = cloud_points(predicted_points_message(result, cloud_config(cloud_inflation_m=0.0, cloud_horizon_s=4.8)))
     assert len(plain) == 12 + 12 * 9  # the stationary fallback is ringed at its radius anyway
-    wide = cloud_points(predicted_points_message(result, cloud_config(cloud_inflation_m=0.8)))
+    wide = cloud_points(predicted_points_message(result, cloud_config(cloud_inflation_m=0.8, cloud_horizon_s=4.8)))
     assert len(wide) == 24 * 9
     model = wide[wide["source"] == 0]
     centres = result.paths[0, :, 0]

@@ -97,7 +97,7 @@ class Harness:
         self.predictor.destroy_node()
 
     def predicted_ids(self, msg: MarkerArray) -> set[int]:
-        return {m.id for m in msg.markers if m.action == Marker.ADD and m.ns == "stgnit/mode0"}
+        return {m.id for m in msg.markers if m.action == Marker.ADD and m.ns.startswith("stgnit/") and m.ns.endswith("/mode0")}
 
 
 
@@ -195,18 +195,18 @@ def test_tracks_in_paths_and_points_out(small_checkpoint: Path) -> None:
         # on the timer's exact 0.4 s grid; a loaded machine may run a tick late and skip a step: whole multiples, counted
         assert (gaps > 0).all() and (gaps % 400_000_000 == 0).all(), gaps
         print(f"{int((gaps // 400_000_000 - 1).sum())} skipped steps in {len(gaps)} gaps")
-        assert spin_until(harness.executor, lambda: any(c.width == 3 * 3 * 12 for c in harness.points), 3.0, publish)
-        cloud = next(c for c in harness.points if c.width == 3 * 3 * 12)
-        assert set(cloud_points(cloud)["track_id"].tolist()) == {1, 2, 3}
+        assert spin_until(harness.executor, lambda: any(c.width == 3 * 3 for c in harness.points), 3.0, publish)  # top1, 1.2 s
+        cloud = next(c for c in harness.points if c.width == 3 * 3)
+        assert len(set(cloud_points(cloud)["track_id"].tolist())) == 3  # output ids (core/output_ids.py)
 
         ids[1] = []  # track 3 disappears: its paths are deleted at the next tick
         n_before = len(harness.paths)
 
         def model_deletes(p: MarkerArray) -> set[tuple[str, int]]:
-            return {(m.ns, m.id) for m in p.markers if m.action == Marker.DELETE and m.ns.startswith("stgnit/mode")}
+            return {(m.ns, m.id) for m in p.markers if m.action == Marker.DELETE and "/mode" in m.ns}
 
         assert spin_until(harness.executor, lambda: any(
-            model_deletes(p) == {(f"stgnit/mode{k}", 3) for k in range(3)} for p in harness.paths[n_before:]), 5.0, publish)
+            model_deletes(p) == {(f"stgnit/people/mode{k}", 3) for k in range(3)} for p in harness.paths[n_before:]), 5.0, publish)
         assert spin_until(harness.executor, lambda: len(harness.diagnostics) > 0, 3.0, publish)
         values = {kv.key: kv.value for kv in harness.diagnostics[-1].status[0].values}
         assert {"tracks held", "tracks predicted", "tracks waiting for the condition", "obstacle nodes used",

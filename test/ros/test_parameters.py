@@ -39,7 +39,7 @@ class ParamClient:
 
 
 def modes_of(msg: MarkerArray, track_ids: set[int]) -> set[str]:
-    return {m.ns for m in msg.markers if m.action == Marker.ADD and m.id in track_ids and m.ns.startswith("stgnit/mode")}
+    return {m.ns for m in msg.markers if m.action == Marker.ADD and m.id in track_ids and m.ns.startswith("stgnit/people/mode")}
 
 
 def test_live_tuning_over_dds(small_checkpoint: Path) -> None:
@@ -56,7 +56,7 @@ def test_live_tuning_over_dds(small_checkpoint: Path) -> None:
             now = harness.node.get_clock().now().nanoseconds
             harness.tracks_reliable.publish(track_markers_message(np.array([1, 2]), walkers(time.monotonic() - start, [1, 2]), "map", now))
 
-        three = {f"stgnit/mode{k}" for k in range(3)}
+        three = {f"stgnit/people/mode{k}" for k in range(3)}
         assert spin_until(harness.executor, lambda: any(modes_of(m, {1, 2}) == three for m in harness.paths), 15.0, publish)
 
         result = params.set("num_modes", 1, publish)
@@ -64,9 +64,9 @@ def test_live_tuning_over_dds(small_checkpoint: Path) -> None:
         assert predictor.get_parameter("num_modes").value == 1 and predictor.service.config.num_modes == 1
         n = len(harness.paths)
         assert spin_until(harness.executor, lambda: any(
-            harness.predicted_ids(m) == {1, 2} and modes_of(m, {1, 2}) == {"stgnit/mode0"} for m in harness.paths[n:]), 5.0, publish)
+            harness.predicted_ids(m) == {1, 2} and modes_of(m, {1, 2}) == {"stgnit/people/mode0"} for m in harness.paths[n:]), 5.0, publish)
         n_points = len(harness.points)
-        assert spin_until(harness.executor, lambda: any(c.width == 1 * 2 * 12 for c in harness.points[n_points:]), 5.0, publish)
+        assert spin_until(harness.executor, lambda: any(c.width == 1 * 2 * 3 for c in harness.points[n_points:]), 5.0, publish)  # 1.2 s
 
         # out of the declared range: rclpy's range check, reason names the parameter; nothing changes
         result = params.set("num_modes", 50, publish)

@@ -63,7 +63,7 @@ def test_built_predictor_over_dds(colcon_install: Path, small_checkpoint: Path) 
         next_pub = start
 
         def wanted(msg: MarkerArray) -> bool:
-            mode0 = [m for m in msg.markers if m.action == Marker.ADD and m.ns == "stgnit/mode0"]
+            mode0 = [m for m in msg.markers if m.action == Marker.ADD and m.ns == "stgnit/people/mode0"]
             return {m.id for m in mode0} == {1, 2, 3} and all(len(m.points) == 12 for m in mode0)
 
         while time.monotonic() < start + 12 * PERIOD_S + 5.0 and not any(wanted(m) for _, m in paths):
@@ -78,7 +78,7 @@ def test_built_predictor_over_dds(colcon_install: Path, small_checkpoint: Path) 
         assert hits, f"no predicted_paths with ids 1, 2, 3 ({len(paths)} messages)"
         assert hits[0][0] - start < 12 * PERIOD_S + 5.0
         modes = {m.ns for m in hits[0][1].markers if m.id == 2}
-        assert modes == {"stgnit/mode0", "stgnit/mode1", "stgnit/mode2"}
+        assert modes == {"stgnit/people/mode0", "stgnit/people/mode1", "stgnit/people/mode2"}
         end = time.monotonic() + 3.0
         while time.monotonic() < end and not any(kv.key == "map" and kv.value.startswith("200x100") for d in diagnostics
                                                  for kv in d.status[0].values):
@@ -137,7 +137,7 @@ def test_built_predictor_driven_by_a_lifecycle_manager(colcon_install: Path, sma
         return call(change, ChangeState.Request(transition=Transition(id=transition_id))).success
 
     def predicted(msg: MarkerArray) -> bool:
-        return {m.id for m in msg.markers if m.action == Marker.ADD and m.ns == "stgnit/mode0"} == {1, 2, 3}
+        return {m.id for m in msg.markers if m.action == Marker.ADD and m.ns == "stgnit/people/mode0"} == {1, 2, 3}
 
     try:
         assert spin(60.0, lambda: change.service_is_ready() and get.service_is_ready()), "no lifecycle services"

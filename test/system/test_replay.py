@@ -296,9 +296,9 @@ def test_replay_publishes_a_path_for_every_tracked_person(written_bag: Path, sma
         model, fallback = set(tick.ids.tolist()), set(tick.fallback_ids.tolist())
         assert not model & fallback and model | fallback == set(tick.scene_ids.tolist())  # nobody disappears
         pts = cloud_points(cloud)
-        assert set(pts["track_id"][pts["source"] == 0].tolist()) == model
-        assert set(pts["track_id"][pts["source"] > 0].tolist()) == fallback
-        drawn = {m.id for m in markers.markers if m.ns == "fallback" and m.action == 0}
+        assert set(pts["track_id"][pts["source"] == 0].tolist()) == set(tick.output_ids.tolist())  # output ids
+        assert set(pts["track_id"][pts["source"] > 0].tolist()) == set(tick.fallback_output_ids.tolist())
+        drawn = {m.id for m in markers.markers if m.ns.endswith("/fallback") and m.action == 0}
         assert drawn == fallback and cloud.header.frame_id == "map"
         with_fallback += bool(fallback)
     assert with_fallback > 0 and result.fallbacks == sum(len(t.fallback_ids) for t in result.ticks) > 0
