@@ -146,9 +146,10 @@ class GridIndex:
         return idx[keep], iq[keep], dist[keep]
 
 
-def pairs_within(points: np.ndarray, radius: float) -> np.ndarray:
+def pairs_within(points: np.ndarray, radius: float, groups: np.ndarray | None = None) -> np.ndarray:
     """``[E, 2]`` int64, every pair ``i < j`` of ``points [N, D]`` (finite, ``D >= 2``) at Euclidean
     distance ``<= radius`` (all ``D`` coordinates; the grid uses the first two), lexicographic.
+    ``groups [N]`` int (optional): only pairs within the same group (e.g. the same time step).
 
     The distance is computed in the points' dtype.
     """
@@ -159,8 +160,13 @@ def pairs_within(points: np.ndarray, radius: float) -> np.ndarray:
     if n <= _BRUTE_FORCE_POINTS or radius <= 0:
         i, j = np.triu_indices(n, 1)
         keep = _distances(points[i], points[j]) <= radius
+        if groups is not None:
+            keep &= groups[i] == groups[j]
         return np.stack([i[keep], j[keep]], axis=1).astype(np.int64)
     cells = np.floor(points[:, :2] / radius).astype(np.int64)
+    if groups is not None:  # groups far apart in cell space: no stencil reaches from one to another
+        span_x = int(cells[:, 0].max() - cells[:, 0].min()) + 3
+        cells[:, 0] = cells[:, 0] - cells[:, 0].min() + np.asarray(groups, dtype=np.int64) * span_x
     order = np.lexsort((cells[:, 1], cells[:, 0]))
     sc = cells[order]
     change = np.ones(n, dtype=bool)
@@ -244,14 +250,13 @@ def _limited_pairs(
     features: np.ndarray, codes: np.ndarray, real: np.ndarray, peds: np.ndarray, obsts: np.ndarray,
     radius: float | None, obstacle_radius: float | None, use_codes: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Directed pairs (i, j) of one scene with the radii (``features [T, N, 4]``, ``codes [T, N, 4]``)."""
-    t_len = features.shape[0]
+    """Directed pairs (i, j) of one scene with the radii (``features [T, N, 4]``, ``codes [T, N, 4]``):
+    every step at once (the points of all steps in one search, paired within their step)."""
     seen = codes[..., 0] > 0 if use_codes else np.broadcast_to(real[None], codes.shape[:2])
     pos = features[..., :2]
-    keys = []  # undirected pairs as i * N + j with i < j in node index
     n = features.shape[1]
-    groups = [(peds, peds, radius), (peds, obsts, obstacle_radius)]
-    for a, other, r in groups:
+    keys = []  # undirected pairs as i * N + j with i < j in node index
+    for a, other, r in ((peds, peds, radius), (peds, obsts, obstacle_radius)):
         if len(a) == 0 or len(other) == 0:
             continue
         if r is None:  # no limit for this kind of pair: every pair, seen together or not
@@ -260,17 +265,19 @@ def _limited_pairs(
             keys.append(np.minimum(i[keep], j[keep]) * n + np.maximum(i[keep], j[keep]))
             continue
         rr = np.float32(r)
-        for t in range(t_len):
-            sa, so = a[seen[t, a]], other[seen[t, other]]
-            if len(sa) == 0 or len(so) == 0:
+        ta, ka = np.nonzero(seen[:, a])  # (step, pedestrian) of every observed position
+        if len(ta) == 0:
+            continue
+        if other is a:
+            pr = pairs_within(pos[ta, a[ka]], rr, groups=ta)
+            i, j = a[ka[pr[:, 0]]], a[ka[pr[:, 1]]]
+        else:  # obstacle nodes are static and seen at every step: their positions at the last step
+            so = other[seen[-1, other]]
+            if len(so) == 0:
                 continue
-            if other is a:
-                pr = pairs_within(pos[t, sa], rr)
-                i, j = sa[pr[:, 0]], sa[pr[:, 1]]
-            else:
-                ia, iq, _ = GridIndex(pos[t, so], max(float(rr), 1e-6)).query(pos[t, sa], rr)
-                i, j = sa[iq], so[ia]
-            keys.append(np.minimum(i, j) * n + np.maximum(i, j))
+            ia, iq, _ = GridIndex(pos[-1, so], max(float(rr), 1e-6)).query(pos[ta, a[ka]], rr)
+            i, j = a[ka[iq]], so[ia]
+        keys.append(np.minimum(i, j) * n + np.maximum(i, j))
     if not keys:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty
