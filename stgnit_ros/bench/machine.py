@@ -5,9 +5,8 @@ from __future__ import annotations
 import os
 import platform
 import time
+from importlib import metadata
 from pathlib import Path
-
-import torch
 
 
 def cpu_model() -> str:
@@ -25,11 +24,20 @@ def machine_header() -> list[str]:
     load = os.getloadavg()
     cores = os.cpu_count() or 1
     return [
-        f"machine: {cpu_model()}, {cores} logical cores; Python {platform.python_version()}, torch {torch.__version__}",
+        f"machine: {cpu_model()}, {cores} logical cores; Python {platform.python_version()}, onnxruntime {_version('onnxruntime')}, "
+        f"torch {_version('torch')}",
         f"load average (1, 5, 15 min): {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} on {cores} cores"
         + ("  ** BUSY: other processes compete for the CPU, figures are pessimistic **" if load[0] > 0.5 * cores else ""),
         f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}",
     ]
+
+
+def _version(package: str) -> str:
+    """Installed version of ``package`` (without importing it), or "not installed"."""
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "not installed"
 
 
 def reset_peak_rss() -> bool:
