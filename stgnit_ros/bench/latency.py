@@ -5,7 +5,7 @@ Latency (the default command)::
     stgnit-bench                                  # 200 ticks per row, every row; prints the table
     stgnit-bench --ticks 20 --n 50,200 --threads 1  # a quick look
 
-One row = one (model, pedestrians, map, torch threads): a synthetic crowd of
+One row = one (model, pedestrians, map, backend threads): a synthetic crowd of
 ``n`` walkers (density ``--density``, 10 Hz tracker with whole-step occlusion
 gaps) is fed through the node's own callbacks (``PredictorCallbacks``, real
 ``MarkerArray`` / ``OccupancyGrid`` messages) in simulated time, and each timer
@@ -18,6 +18,14 @@ paths). Peak RSS is the process's peak resident memory during the row
 (``VmHWM``, reset per row). Writes ``bench-results.json`` (the rows) and
 ``bench-details.json`` (the rows plus model-only latency and the share of each
 stage).
+
+The network runs on the node's default backend (``onnxruntime``; ``--backend torch``
+for the checkpoint in torch): with it the process never imports torch, so the peak
+RSS is the node's. From ``CONCOURSE_N`` pedestrians on the crowd is a station
+concourse: groups of ``CONCOURSE_GROUP`` walkers, each in its own square, 60 m apart
+(more than ``scene_split_m``), so each group is a scene of its own; these rows run
+with the map only, raise ``max_tracks`` / ``max_predicted_tracks`` to the crowd and
+time ``big_ticks`` ticks.
 """
 
 from __future__ import annotations
@@ -31,7 +39,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from stgnit_ros.bench.crowd import Crowd, cells_near, crowd_map
 from stgnit_ros.bench.cvm import CVMPredictor
@@ -45,6 +52,10 @@ STAGES = ("buffers", "graph", "dbscan", "pass1", "obstacles", "pass2", "messages
 TRACKER_HZ = 10.0
 #: Ticks run before timing starts: the histories fill (8 steps) and caches warm up.
 WARMUP_TICKS = 10
+#: From this many pedestrians on the crowd is a concourse of separate groups (map only).
+CONCOURSE_N = 500
+#: Walkers per group of the concourse.
+CONCOURSE_GROUP = 250
 
 
 @dataclass
@@ -66,19 +77,25 @@ class Row:
     obstacle_edge_radius: float
     edge_radius_min_tracks: int
     ticks: int
+    backend: str = "onnxruntime"
+    scenes: float = 1.0
 
     def result(self) -> dict[str, Any]:
         """The ``bench-results.json`` row."""
-        return {"model": self.model, "n": self.n, "map": self.map, "threads": self.threads,
+        return {"model": self.model, "n": self.n, "map": self.map, "threads": self.threads, "backend": self.backend,
                 "p50_ms": round(self.p50_ms, 3), "p99_ms": round(self.p99_ms, 3), "peak_rss_mb": round(self.peak_rss_mb, 1)}
 
 
-def make_service(model: str, model_path: Path, threads: int, radius: tuple[float, float] | None, min_tracks: int = 0) -> PredictionService:
+def make_service(model: str, model_path: Path, threads: int, radius: tuple[float, float] | None, min_tracks: int = 0,
+                 backend: str = "onnxruntime", n: int = 0) -> PredictionService:
     """A service as the node builds it, for one benchmark model.
 
     ``radius``: edge radii (pedestrians, obstacles) applied from ``min_tracks`` tracks on; None = the node's defaults.
+    ``n``: the crowd; above the node's caps (``max_tracks``, ``max_predicted_tracks``) they are raised to it.
     """
-    config = ServiceConfig(model_path=str(model_path), inference_threads=threads, use_obstacles=model == "stgnit")
+    base = ServiceConfig()
+    config = ServiceConfig(model_path=str(model_path), inference_threads=threads, use_obstacles=model == "stgnit", backend=backend,
+                           max_tracks=max(base.max_tracks, 2 * n), max_predicted_tracks=max(base.max_predicted_tracks, n))
     if radius is not None:
         config = replace(config, edge_radius=radius[0], obstacle_edge_radius=radius[1], edge_radius_min_tracks=min_tracks)
     if model == "cvm":
@@ -89,16 +106,15 @@ def make_service(model: str, model_path: Path, threads: int, radius: tuple[float
 
 
 def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_path: Path, radius: tuple[float, float] | None,
-            density: float, seed: int = 0, min_tracks: int = 0) -> Row:
+            density: float, seed: int = 0, min_tracks: int = 0, backend: str = "onnxruntime") -> Row:
     """Time ``ticks`` timer ticks of one configuration (see the module docstring)."""
     from stgnit_ros.ros.callbacks import PredictorCallbacks
     from stgnit_ros.ros.messages import occupancy_grid_message, track_markers_message
 
-    torch.set_num_threads(threads)
     reset_peak_rss()
-    service = make_service(model, model_path, threads, radius, min_tracks)
+    service = make_service(model, model_path, threads, radius, min_tracks, backend, n)
     callbacks = PredictorCallbacks(service)
-    crowd = Crowd(n, density, seed)
+    crowd = Crowd(n, density, seed, group_size=CONCOURSE_GROUP if n >= CONCOURSE_N else None)
     period = service.config.period_ns
     delay = round(service.config.tick_delay_s * 1e9)
     t_ns = 1_000_000_000_000
@@ -109,7 +125,7 @@ def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_
     per_tick = round(period / msg_dt)
     step_ns = round(STEP_S * 1e9)
     next_tick = t_ns + delay
-    latencies, model_ms, ingest_ms, obstacles = [], [], [], []
+    latencies, model_ms, ingest_ms, obstacles, scenes = [], [], [], [], []
     stages: dict[str, list[float]] = {s: [] for s in STAGES}
     near = 0
     for k in range(WARMUP_TICKS + ticks):
@@ -137,6 +153,7 @@ def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_
             stages[s].append(tm.get(s, 0.0) * 1e3)
         model_ms.append((tm.get("pass1", 0.0) + tm.get("pass2", 0.0)) * 1e3)
         obstacles.append(len(out[0].obstacles))
+        scenes.append(out[0].scene_groups)
         if k == WARMUP_TICKS and grid is not None and model == "stgnit":
             first = service.predictor.predict(out[0].history, None, use_obstacles=False).paths
             near = cells_near(grid, first.reshape(-1, 2), service.config.obstacle_distance)
@@ -152,6 +169,7 @@ def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_
         ingest_p50_ms=float(np.percentile(ingest_ms, 50)), obstacle_nodes=float(np.mean(obstacles)), cells_near_paths=near,
         edge_radius=service.config.edge_radius, obstacle_edge_radius=service.config.obstacle_edge_radius,
         edge_radius_min_tracks=service.config.edge_radius_min_tracks, ticks=len(lat),
+        backend="cvm" if model == "cvm" else service.predictor.backend, scenes=float(np.mean(scenes)),
     )
 
 

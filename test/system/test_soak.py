@@ -8,9 +8,10 @@ not the model (the benchmark times the real one).
 
 "No tick over budget" is asserted on the CPU time of each tick (``time.thread_time``):
 no tick may use more CPU than one period. Wall-clock time on a shared machine
-also counts the time other processes hold the core, so it is only reported,
-and the node's own deadline-miss counter is checked to count exactly the ticks
-whose measured wall time exceeded the period.
+also counts the time other processes hold the core, so it is only reported.
+The node's deadline-miss counter is checked against the test's own clock: every
+150th tick is held up 0.45 s inside the service (a sleep: wall time, no CPU), and
+the counter must equal the ticks the test itself timed over the period.
 """
 
 from __future__ import annotations
@@ -88,13 +89,25 @@ def test_soak_200_tracks_10_minutes_with_churn(tiny_checkpoint: Path, record_pro
     t = START
     end = START + MINUTES * 60 * 1_000_000_000
     capacity_arrays = (service.buffers.positions.shape, service.buffers.stamps.shape)
+    stall_every, stall_s = 150, 1.125 * period * 1e-9  # a tick held up past its deadline now and then
+    real_tick, n_tick = service.tick, [0]
+
+    def tick(now_ns: int):
+        n_tick[0] += 1
+        if n_tick[0] % stall_every == 0:
+            time.sleep(stall_s)
+        return real_tick(now_ns)
+
+    service.tick = tick
+    wall_s = []  # each tick callback's wall time, on the test's own clock around the call
     while t < end:
         t += TRACKER_DT
         tracker.step(TRACKER_DT * 1e-9)
         cb.on_tracks(tracker.message(t), t)
         while next_tick <= t:
-            cpu = time.thread_time()
+            cpu, wall = time.thread_time(), time.perf_counter()
             out = cb.on_tick(next_tick)
+            wall_s.append(time.perf_counter() - wall)
             cpu_s.append(time.thread_time() - cpu)
             assert out is not None, dict(service.dropped)
             latencies.append(service.latencies[-1])  # what the node measured for its deadline accounting
@@ -107,7 +120,8 @@ def test_soak_200_tracks_10_minutes_with_churn(tiny_checkpoint: Path, record_pro
                 rss_start = rss_mb()  # after one simulated minute: imports, caches and allocator pools are warm
     rss_end = rss_mb()
     lat_ms = np.asarray(latencies) * 1e3
-    misses_measured = int((np.asarray(latencies) > period * 1e-9).sum())
+    wall = np.asarray(wall_s)
+    stalled = len(wall) // stall_every
     summary = (
         f"soak: {len(lat_ms)} ticks, tick p50 {np.percentile(lat_ms, 50):.1f} ms, p99 {np.percentile(lat_ms, 99):.1f} ms, "
         f"max {lat_ms.max():.1f} ms (budget {period / 1e6:.0f} ms), deadline misses {service.deadline_misses}; "
@@ -120,8 +134,10 @@ def test_soak_200_tracks_10_minutes_with_churn(tiny_checkpoint: Path, record_pro
     print(summary)
     record_property("soak", summary)
     assert len(lat_ms) == MINUTES * 60 * 1e9 // period
-    # The node's deadline counter counts exactly the ticks longer than a period ...
-    assert service.deadline_misses == misses_measured
+    # The node's deadline counter counts exactly the ticks the test timed over a period: the stalled ones (and any
+    # the machine held up as long; the node's own timing lies within the test's, so none can be counted twice).
+    assert stalled >= 2 and (wall > period * 1e-9).sum() >= stalled
+    assert service.deadline_misses == int((wall > period * 1e-9).sum())
     assert max(cpu_s) < period * 1e-9  # no tick over budget (CPU time: what the tick itself costs)
     # Buffers bounded, memory flat.
     assert max(held) <= MAX_TRACKS and service.buffers.capacity == MAX_TRACKS

@@ -32,19 +32,20 @@ def mcap_bytes(compression: CompressionType, chunk_size: int, chunked: bool = Tr
     return buf.getvalue(), written
 
 
-@pytest.mark.parametrize(("compression", "chunk_size", "chunked"), [
-    (CompressionType.NONE, 10**7, True),   # one big chunk, as rosbags writes the bundled bags
-    (CompressionType.ZSTD, 4096, True),
-    (CompressionType.LZ4, 4096, True),
-    (CompressionType.ZSTD, 10**7, True),   # one compressed chunk: read part-way through the cut stream
-    (CompressionType.NONE, 0, False),      # no chunks: messages at top level
+@pytest.mark.parametrize(("compression", "chunk_size", "chunked", "n"), [
+    (CompressionType.NONE, 10**7, True, 300),   # one big chunk, as rosbags writes the bundled bags
+    (CompressionType.ZSTD, 4096, True, 300),
+    (CompressionType.LZ4, 4096, True, 300),
+    (CompressionType.ZSTD, 10**7, True, 4000),  # one compressed chunk of several zstd blocks: read block by block
+    (CompressionType.LZ4, 10**7, True, 4000),
+    (CompressionType.NONE, 0, False, 300),      # no chunks: messages at top level
 ])
 def test_every_cut_reads_a_prefix_of_whole_messages(tmp_path: Path, compression: CompressionType, chunk_size: int,
-                                                    chunked: bool) -> None:
+                                                    chunked: bool, n: int) -> None:
     """Cut anywhere, the reader returns exactly the first k written messages (nothing torn, nothing out of order),
     k growing with the cut; the whole file reads complete. Catches a reader that stops at the first cut chunk
     (nothing from a one-chunk bag), returns a torn last message, or mis-parses records."""
-    raw, written = mcap_bytes(compression, chunk_size, chunked)
+    raw, written = mcap_bytes(compression, chunk_size, chunked, n)
     whole = tmp_path / "whole.mcap"
     whole.write_bytes(raw)
     full = read_mcap_stream(whole)
