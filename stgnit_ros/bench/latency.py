@@ -185,40 +185,59 @@ def growth_fit(ns: np.ndarray, ms: np.ndarray) -> str:
     return f"p50 ~ {coef[0]:.2f} + {coef[1]:.4f} n + {coef[2]:.6f} n^2 ms; growth exponent {slope:.2f} between n = {n1:g} and {n2:g}"
 
 
-def _cell(r: Row | None, ref: float | None) -> str:
-    """``p50 / p99`` of a row, and its p50 as a multiple of ``ref``."""
-    if r is None:
+def _cell(r: Row | None) -> str:
+    """``p50 / p99`` of a row."""
+    return "-" if r is None else f"{r.p50_ms:.1f} / {r.p99_ms:.1f}"
+
+
+def _ratio(r: Row | None, ref: Row | None) -> str:
+    """``p50 / p99`` of ``r`` as multiples of ``ref``'s (constant velocity in the same run)."""
+    if r is None or ref is None or ref.p50_ms <= 0 or ref.p99_ms <= 0:
         return "-"
-    x = f" ({r.p50_ms / ref:.2f}x)" if ref else ""
-    return f"{r.p50_ms:.1f} / {r.p99_ms:.1f}{x}"
+    return f"{r.p50_ms / ref.p50_ms:.1f}x / {r.p99_ms / ref.p99_ms:.1f}x"
 
 
 def format_table(rows: list[Row]) -> str:
-    """The Markdown table: one line per (threads, map, n), the three models side by side."""
+    """The Markdown table: one line per (threads, map, n), the three models side by side, STGN-IT as multiples of CVM."""
     by = {(r.model, r.n, r.map, r.threads): r for r in rows}
-    head = ("| threads | map | n | STGN-IT p50 / p99 ms | model-only p50 | first pass p50 / p99 (x of STGN-IT) | CVM p50 / p99 (x) "
-            "| peak RSS MB | obstacle nodes | shares: buffers / graph / DBSCAN / pass 1 / obstacles / pass 2 / messages |")
+    head = ("| threads | map | n | scenes | STGN-IT p50 / p99 ms | x CVM (p50 / p99) | model-only p50 | first pass p50 / p99 "
+            "| CVM p50 / p99 | peak RSS MB | obstacle nodes | shares: buffers / graph / DBSCAN / pass 1 / obstacles / pass 2 / messages |")
     lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
     for thr, mp, n in sorted({(r.threads, r.map, r.n) for r in rows}):
         s, f, c = by.get(("stgnit", n, mp, thr)), by.get(("stgnit_first_pass", n, mp, thr)), by.get(("cvm", n, mp, thr))
-        ref = s.p50_ms if s else None
         main = s or f or c
         shares = " / ".join(f"{100 * s.shares[k]:.0f}" for k in STAGES) + " %" if s else "-"
         lines.append(
-            f"| {thr} | {'yes' if mp else 'no'} | {n} | {_cell(s, None)} | {f'{s.model_p50_ms:.1f}' if s else '-'} | {_cell(f, ref)} "
-            f"| {_cell(c, ref)} | {main.peak_rss_mb:.0f} | {f'{s.obstacle_nodes:.0f}' if s else '-'} | {shares} |"
+            f"| {thr} | {'yes' if mp else 'no'} | {n} | {main.scenes:.0f} | {_cell(s)} | {_ratio(s, c)} | {f'{s.model_p50_ms:.1f}' if s else '-'} "
+            f"| {_cell(f)} | {_cell(c)} | {main.peak_rss_mb:.0f} | {f'{s.obstacle_nodes:.0f}' if s else '-'} | {shares} |"
         )
     return "\n".join(lines)
 
 
+#: ``(pedestrians, p99 limit ms, p99 limit as a multiple of constant velocity's p99 in the same run)``, with the map.
+GOALS = ((50, 15.0, 4.0), (200, 40.0, 5.0), (1000, 250.0, None))
+
+
 def goals(rows: list[Row]) -> list[str]:
+    """The speed goals (docs/speed.md), met or not, per thread count; and the growth from 200 to 1000 pedestrians."""
     out = []
-    for n, goal in ((50, 50.0), (200, 250.0)):
-        for thr in sorted({r.threads for r in rows}):
-            r = next((r for r in rows if r.model == "stgnit" and r.n == n and r.map and r.threads == thr), None)
-            if r is not None:
-                verdict = "met" if r.p99_ms <= goal else "NOT met"
-                out.append(f"goal p99 <= {goal:.0f} ms at {n} pedestrians with the map, {thr} thread(s): {r.p99_ms:.1f} ms, {verdict}")
+    pick = {(r.model, r.n, r.threads): r for r in rows if r.map}
+    for thr in sorted({r.threads for r in rows}):
+        for n, limit, times in GOALS:
+            s, c = pick.get(("stgnit", n, thr)), pick.get(("cvm", n, thr))
+            if s is None:
+                continue
+            ok = s.p99_ms <= limit
+            text = f"p99 {s.p99_ms:.1f} ms (goal <= {limit:g} ms"
+            if times is not None and c is not None:
+                ok = ok and s.p99_ms <= times * c.p99_ms
+                text += f", <= {times:g}x CVM's {c.p99_ms:.1f} ms: {s.p99_ms / c.p99_ms:.1f}x"
+            out.append(f"goal at {n} pedestrians with the map, {thr} thread(s): {text}): {'met' if ok else 'NOT met'}")
+        a, b = pick.get(("stgnit", 200, thr)), pick.get(("stgnit", 1000, thr))
+        if a is not None and b is not None:
+            grow = b.p50_ms / a.p50_ms
+            out.append(f"growth 200 -> 1000 pedestrians, {thr} thread(s): p50 x{grow:.2f} for x5 the pedestrians "
+                       f"({'at most linear: met' if grow <= 5.0 else 'faster than linear: NOT met'})")
     return out
 
 
@@ -233,9 +252,14 @@ def resolve_model(path: Path | None, note: list[str]) -> Path:
 
     from stgnit_ros.core.model import STGNIT
 
+    import torch
+
+    from stgnit_ros.learn.export import export_checkpoint
+
     tmp = Path(tempfile.mkdtemp(prefix="stgnit_bench_")) / "random.pt"
     torch.manual_seed(0)
     save_checkpoint(tmp, STGNIT(ModelConfig()), StgnitConfig(), {"note": "random init for the benchmark"})
+    export_checkpoint(tmp, verify=False)
     note.append(f"{default} not found: timing a random-init model of the same architecture (latency does not depend on the weights)")
     return tmp
 
@@ -249,12 +273,13 @@ def radius_name(radius: tuple[float, float]) -> str:
 
 def run_latency(out: Path, details: Path, ns: list[int], threads: list[int], models: list[str], ticks: int = 200,
                 model_path: Path | None = None, radius: tuple[float, float] | None = None, min_tracks: int | None = None,
-                density: float = 0.25) -> list[Row]:
+                density: float = 0.25, backend: str = "onnxruntime", big_ticks: int = 50) -> list[Row]:
     """The latency command: one :class:`Row` per (threads, map, n, model), printed as it comes, then the table, the
     growth fits and the goals; writes ``out`` (the rows) and ``details`` (rows, stage shares, header).
 
     ``radius``, ``min_tracks``: edge radii (pedestrians, obstacles) and from how many tracks on (None: the node's
-    defaults); ``model_path`` None: the node's default model (or a random-init one of its architecture).
+    defaults); ``model_path`` None: the node's default model (or a random-init one of its architecture);
+    ``backend``: the network's runtime; ``big_ticks``: timed ticks of the concourse rows (``CONCOURSE_N`` and more).
     """
     notes: list[str] = []
     model_path = resolve_model(model_path, notes)
@@ -263,7 +288,8 @@ def run_latency(out: Path, details: Path, ns: list[int], threads: list[int], mod
     min_tracks = default.edge_radius_min_tracks if min_tracks is None else min_tracks
     header = machine_header() + [
         f"model: {model_path}; edge radius {radius_name(radius)} from {min_tracks} tracks on; "
-        f"crowd density {density:g} per m^2, 10 % whole-step occlusion gaps, 10 Hz tracker; {ticks} timed ticks per row",
+        f"backend {backend}; crowd density {density:g} per m^2, 10 % whole-step occlusion gaps, 10 Hz tracker; {ticks} timed ticks "
+        f"per row ({big_ticks} from {CONCOURSE_N} pedestrians on: a concourse of groups of {CONCOURSE_GROUP}, map only)",
         *notes,
     ]
     print("\n".join(header), flush=True)
@@ -271,11 +297,14 @@ def run_latency(out: Path, details: Path, ns: list[int], threads: list[int], mod
     for thread_count in threads:
         for with_map in (False, True):
             for n in ns:
+                if n >= CONCOURSE_N and not with_map:
+                    continue
                 for model in models:
-                    row = run_row(model, n, with_map, thread_count, ticks, model_path, radius, density, min_tracks=min_tracks)
+                    row = run_row(model, n, with_map, thread_count, big_ticks if n >= CONCOURSE_N else ticks, model_path, radius,
+                                  density, min_tracks=min_tracks, backend=backend)
                     rows.append(row)
                     near = f", {row.cells_near_paths} occupied cells near the paths" if row.cells_near_paths else ""
-                    print(f"  {model:17s} n={n:3d} map={'yes' if with_map else 'no ':3s} threads={thread_count}: p50 {row.p50_ms:7.1f} ms, "
+                    print(f"  {model:17s} n={n:4d} map={'yes' if with_map else 'no ':3s} threads={thread_count}: p50 {row.p50_ms:7.1f} ms, "
                           f"p99 {row.p99_ms:7.1f} ms, peak RSS {row.peak_rss_mb:.0f} MB{near}", flush=True)
     load = os.getloadavg()
     end = f"load average (1, 5, 15 min): {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (this benchmark's own 2-thread rows count in it)"
