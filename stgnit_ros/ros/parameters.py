@@ -33,6 +33,20 @@ _ROS_OWN = frozenset({"use_sim_time", "start_type_description_service"})
 _ROS_OWN_PREFIXES = ("qos_overrides.",)
 
 
+def parameter_overrides(node: Node) -> dict[str, Parameter]:
+    """``{name: Parameter}`` of the node's parameter overrides (params files, ``-p``, ``parameter_overrides=``).
+
+    rclpy has no public accessor for them: they are read from ``Node._parameter_overrides``, here alone. Raises
+    RuntimeError (configure fails with it) when rclpy no longer keeps them there, rather than silently reading none;
+    ``test/ros/test_parameters.py`` checks this against the installed rclpy.
+    """
+    overrides = getattr(node, "_parameter_overrides", None)
+    if not isinstance(overrides, dict) or not all(isinstance(p, Parameter) for p in overrides.values()):
+        raise RuntimeError(f"this rclpy's Node._parameter_overrides is gone or changed (found {type(overrides).__name__}): "
+                           "stgnit_ros.ros.parameters.parameter_overrides needs updating")
+    return dict(overrides)
+
+
 def service_fields() -> dict[str, Any]:
     """``{name: default}`` of every :class:`ServiceConfig` field."""
     defaults = ServiceConfig()
@@ -70,7 +84,7 @@ def declare_parameters(node: Node) -> dict[str, str]:
     out of range): those parameters keep their default and configuring fails
     with the reason, so a bad params file never goes unnoticed.
     """
-    overrides: dict[str, Parameter] = dict(getattr(node, "_parameter_overrides", {}))  # rclpy keeps them here
+    overrides = parameter_overrides(node)
     tunable = runtime_tunable()
     problems: dict[str, str] = {}
     defaults = service_fields()
@@ -116,11 +130,10 @@ def read_config(node: Node, changes: dict[str, Any] | None = None) -> ServiceCon
 
 def unknown_overrides(node: Node) -> list[str]:
     """Override names (params file, ``-p``) the node does not know, each with a close match if there is one."""
-    overrides = getattr(node, "_parameter_overrides", {})
-    known = set(service_fields()) | NODE_OWN | _ROS_OWN | set(node._parameters)  # noqa: SLF001 - every declared name
+    known = set(service_fields()) | NODE_OWN | _ROS_OWN
     out = []
-    for name in sorted(overrides):
-        if name in known or name.startswith(_ROS_OWN_PREFIXES):
+    for name in sorted(parameter_overrides(node)):
+        if name in known or node.has_parameter(name) or name.startswith(_ROS_OWN_PREFIXES):
             continue
         close = difflib.get_close_matches(name, sorted(service_fields()), n=1)
         out.append(f"{name} (did you mean {close[0]}?)" if close else name)

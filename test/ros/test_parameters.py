@@ -17,6 +17,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.ros.messages import track_markers_message
 from stgnit_ros.ros.node import PredictorNode
+from stgnit_ros.ros.parameters import parameter_overrides
 from test.ros.test_node import REPO, Harness, model_override, spin_until, walkers
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
@@ -161,3 +162,24 @@ def test_use_sim_time_switched_while_inactive(small_checkpoint: Path) -> None:
         assert state.level == 1 and "no clock" in state.text
     finally:
         predictor.destroy_node()
+
+
+def test_rclpy_keeps_the_parameter_overrides_where_they_are_read() -> None:
+    """Catches an rclpy release that moves or reshapes ``Node._parameter_overrides`` (rclpy has no public accessor):
+    ``parameter_overrides`` must then fail loudly, not read no overrides and start the node on defaults."""
+    import rclpy
+
+    node = rclpy.create_node("overrides_probe", parameter_overrides=[Parameter("probe_value", value=3)])
+    try:
+        got = parameter_overrides(node)
+        assert set(got) >= {"probe_value"} and got["probe_value"].value == 3
+        assert not node.has_parameter("probe_value")  # an override only, undeclared
+    finally:
+        node.destroy_node()
+
+    class Moved:  # an rclpy node without the attribute
+        pass
+
+    with pytest.raises(RuntimeError, match="_parameter_overrides"):
+        parameter_overrides(Moved())  # type: ignore[arg-type]
+
