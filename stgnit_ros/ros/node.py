@@ -238,11 +238,18 @@ class PredictorNode(LifecycleNode):
                               "managing this node needs bond_timeout: 0.0")
             self.get_logger().warning(f"bond {self.bond_note}")
             return
-        self.bond = Bond("bond", self.get_name(), self)
+        self.bond = Bond("bond", self.get_name(), self, on_broken=self._bond_broken, on_formed=self._bond_formed)
         self.bond.heartbeat_period = period
         self.bond.heartbeat_timeout = 4.0
         self.bond.start()
-        self.bond_note = f"started (heartbeat every {period:g} s)"
+        self.bond_note = f"started (heartbeat every {period:g} s), waiting for the lifecycle manager"
+
+    def _bond_formed(self) -> None:
+        self.bond_note = "formed with the lifecycle manager"
+
+    def _bond_broken(self) -> None:
+        self.bond_note = ("broken or never formed: no lifecycle manager on this bond (one with bond_timeout 0.0 forms "
+                          "none), or it stopped")
 
     def _destroy_bond(self) -> None:
         if self.bond is not None:

@@ -176,7 +176,7 @@ def test_without_bondpy_the_node_says_a_manager_needs_bond_timeout_zero(small_ch
         assert spin_until(harness.executor, lambda: len(harness.diagnostics) > n, 3.0)
         values = {kv.key: kv.value for kv in harness.diagnostics[-1].status[0].values}
         if bond_available():
-            assert values["bond"].startswith("started")
+            assert values["bond"].startswith(("started", "formed", "broken"))
         else:
             assert "bondpy is not importable" in values["bond"] and "bond_timeout: 0.0" in values["bond"]
     finally:
