@@ -208,8 +208,9 @@ def format_table(rows: list[Row]) -> str:
         main = s or f or c
         shares = " / ".join(f"{100 * s.shares[k]:.0f}" for k in STAGES) + " %" if s else "-"
         lines.append(
-            f"| {thr} | {'yes' if mp else 'no'} | {n} | {main.scenes:.0f} | {_cell(s)} | {_ratio(s, c)} | {f'{s.model_p50_ms:.1f}' if s else '-'} "
-            f"| {_cell(f)} | {_cell(c)} | {main.peak_rss_mb:.0f} | {f'{s.obstacle_nodes:.0f}' if s else '-'} | {shares} |"
+            f"| {thr} | {'yes' if mp else 'no'} | {n} | {main.scenes:.0f} | {_cell(s)} | {_ratio(s, c)} "
+            f"| {f'{s.model_p50_ms:.1f}' if s else '-'} | {_cell(f)} | {_cell(c)} | {main.peak_rss_mb:.0f} "
+            f"| {f'{s.obstacle_nodes:.0f}' if s else '-'} | {shares} |"
         )
     return "\n".join(lines)
 
@@ -250,10 +251,9 @@ def resolve_model(path: Path | None, note: list[str]) -> Path:
         return default
     import tempfile
 
-    from stgnit_ros.core.model import STGNIT
-
     import torch
 
+    from stgnit_ros.core.model import STGNIT
     from stgnit_ros.learn.export import export_checkpoint
 
     tmp = Path(tempfile.mkdtemp(prefix="stgnit_bench_")) / "random.pt"

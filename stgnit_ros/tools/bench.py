@@ -49,10 +49,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from stgnit_ros.bench.flood import run_flood
-from stgnit_ros.bench.latency import MODELS, run_latency
-from stgnit_ros.bench.radius import run_radius
-from stgnit_ros.data.eth_ucy import default_data_root
+from stgnit_ros.bench.latency import CONCOURSE_N, MODELS, run_latency
+
+# radius and flood (and the data readers) are imported by their subcommands only: the latency rows' process is the
+# node's (no torch with the default backend), so its peak RSS is the node's.
 
 
 def _ints(text: str) -> list[int]:
@@ -76,6 +76,9 @@ def _radii(text: str) -> list[tuple[float, float]]:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "radius":
+        from stgnit_ros.bench.radius import run_radius
+        from stgnit_ros.data.eth_ucy import default_data_root
+
         p = argparse.ArgumentParser(prog="stgnit-bench radius", description="accuracy and latency of edge radii (see stgnit-bench -h)")
         p.add_argument("--data-root", type=Path, default=default_data_root())
         p.add_argument("--scene", default="univ")
@@ -95,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         return run_radius(a.data_root, a.scene, a.max_windows, a.conditions, a.radii, a.weights, a.model_path, a.threads,
                           a.min_tracks, a.latency_n, a.latency_ticks, a.density, a.out)
     if argv and argv[0] == "flood":
+        from stgnit_ros.bench.flood import run_flood
+
         p = argparse.ArgumentParser(prog="stgnit-bench flood", description="junk traffic next to real walkers (see stgnit-bench -h)")
         p.add_argument("--seconds", type=float, default=20.0)
         p.add_argument("--junk", type=int, default=2000, help="junk markers per message (fresh ids)")
@@ -109,8 +114,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     p = argparse.ArgumentParser(prog="stgnit-bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ticks", type=int, default=200, help="timed ticks per row (after warm-up)")
-    p.add_argument("--n", type=_ints, default=[10, 25, 50, 100, 200], help="tracked pedestrians per row")
-    p.add_argument("--threads", type=_ints, default=[1, 2], help="torch threads")
+    p.add_argument("--n", type=_ints, default=[10, 25, 50, 100, 200, 500, 1000],
+                   help=f"tracked pedestrians per row (from {CONCOURSE_N} on: a concourse of separate groups, with the map only)")
+    p.add_argument("--big-ticks", type=int, default=50, help=f"timed ticks of the rows of {CONCOURSE_N} pedestrians and more")
+    p.add_argument("--threads", type=_ints, default=[1, 2], help="CPU threads of the network backend")
+    p.add_argument("--backend", choices=["onnxruntime", "torch"], default="onnxruntime", help="the network's runtime (the node's default)")
     p.add_argument("--models", type=lambda s: s.split(","), default=list(MODELS))
     p.add_argument("--model-path", type=Path, help="checkpoint (default: the node's default model)")
     p.add_argument("--edge-radius", type=_radii, help="m, 0 = fully connected, 'r/o' as in 'radius --radii' (default: the node's defaults)")
@@ -123,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         p.error(f"unknown models {sorted(unknown)}; choose from {MODELS}")
     run_latency(args.out, args.details, args.n, args.threads, args.models, args.ticks, args.model_path,
-                args.edge_radius[0] if args.edge_radius else None, args.min_tracks, args.density)
+                args.edge_radius[0] if args.edge_radius else None, args.min_tracks, args.density, args.backend, args.big_ticks)
     return 0
 
 
