@@ -35,7 +35,8 @@ class TickResult:
             window; history: ``[T_OBS, S, 2]`` their histories; predicted: ``[S]`` bool.
         obstacles: ``[M, 2]`` obstacle nodes used in the second pass.
         first_pass_only: no usable map (none yet, no transform, or use_obstacles off).
-        withdrawn_ids: ids published at the previous tick (as model or fallback paths) and not now.
+        withdrawn_ids: ``[W]`` source ids of the tracks published at the previous tick (as model or fallback paths)
+            and not now; withdrawn_namespaces: ``[W]`` their namespaces; withdrawn_output_ids: ``[W]`` their output ids.
         probabilities: ``[K, P]`` probability of each mode (1/K each when the model does not rank them).
         ranked: the model scores its modes (``probabilities`` are learned).
         guess_first: mode 0 is the model's single guess (``ModelConfig.guess_mode``: trained for the least
@@ -46,6 +47,9 @@ class TickResult:
             (``fallback_radius_m`` for stationary ones, 0 for cv).
         latency_ns: how far t0 was moved back for lagging stamps (whole steps; 0 normally).
         scene_groups: scenes predicted separately (spatial groups, and trackers at different t0s).
+        output_ids: ``[P]`` output ids of the predicted tracks; fallback_output_ids: ``[F]`` of the fallbacks: one per
+            track lifetime, unique among the tracks held, not reused within the prediction horizon and the markers'
+            lifetime (``core/output_ids.py``); ``ids`` / ``namespaces`` are the tracks' source (tracker) identity.
         t0_shift_steps: ``[S]`` steps by which a track's own t0 precedes ``stamp_ns`` (its tracker lags more than the
             others): its history ends there, and its paths (model or fallback) are continued to the tick's t0.
     """
@@ -74,8 +78,21 @@ class TickResult:
     latency_ns: int = 0
     scene_groups: int = 0
     t0_shift_steps: np.ndarray = field(default_factory=_empty_ids)
+    output_ids: np.ndarray | None = None
+    fallback_output_ids: np.ndarray | None = None
+    withdrawn_namespaces: np.ndarray | None = None
+    withdrawn_output_ids: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.output_ids is None:  # built by hand (tests, tools): the source ids serve as output ids
+            self.output_ids = np.asarray(self.ids, dtype=np.int64).copy()
+        if self.fallback_output_ids is None:
+            self.fallback_output_ids = np.asarray(self.fallback_ids, dtype=np.int64).copy()
+        if self.withdrawn_output_ids is None:
+            self.withdrawn_output_ids = np.asarray(self.withdrawn_ids, dtype=np.int64).copy()
+        if self.withdrawn_namespaces is None:
+            ns = self.namespaces[0] if len(self.namespaces) else ""
+            self.withdrawn_namespaces = np.full(len(self.withdrawn_ids), ns, dtype=object)
         if self.probabilities is None:
             k, _, p, _ = self.paths.shape
             self.probabilities = np.full((k, p), 1.0 / max(k, 1))

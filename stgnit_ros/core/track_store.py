@@ -29,6 +29,7 @@ import numpy as np
 from stgnit_ros.config import T_OBS
 from stgnit_ros.core.health import Counters
 from stgnit_ros.core.service_config import ServiceConfig
+from stgnit_ros.core.sources import SourceNamespaces
 from stgnit_ros.core.tracks import MAX_COORDINATE_M, MAX_TRACK_ID, TrackBuffers, TrackKey, TrackUpdate
 
 #: Tracker messages whose lag is kept for ``Health.input_lag_ms``.
@@ -56,6 +57,8 @@ class TrackStore:
 
     def __init__(self, config: ServiceConfig, counters: Counters, step_ns: int) -> None:
         self.buffers = TrackBuffers(config.max_tracks)
+        #: Namespaces that sent more than one message (trackers), ``core/sources.py``: the share is theirs.
+        self.sources = SourceNamespaces(4 * config.max_tracks + 64)
         self.counters = counters
         self.step_ns = step_ns
         self.receive_ns: dict[str, int] = {}
@@ -80,6 +83,7 @@ class TrackStore:
         for reason, count in update.dropped.items():
             counters.reject(reason, count, "tracks message", receive_ns)
         observed = set(update.keys)
+        self.sources.saw((k[0] for k in update.keys), receive_ns)
         if update.clear:
             gone = [s for s in np.flatnonzero(self.buffers.in_use) if self.buffers.key(s) not in observed]
             self.buffers.release(np.asarray(gone, dtype=np.int64))
@@ -197,7 +201,9 @@ class TrackStore:
     def _evict_for(self, ns: str, needed: int, now_ns: int, protect: np.ndarray) -> None:
         """Free up to ``needed`` slots for new tracks of namespace ``ns``.
 
-        Candidates, in this order: unconfirmed tracks of namespaces over their share
+        Candidates, in this order: unconfirmed tracks of namespaces seen in one message only (``core/sources.py``:
+        they count as no tracker in the shares, and take only each other's slots), unconfirmed tracks of namespaces
+        over their share
         (capacity / held namespaces), ``ns``'s own unconfirmed tracks unseen for a step,
         then established tracks of namespaces over their share; an over-share namespace
         gives up at most its excess, and ``ns`` takes others' slots only while within its share.
@@ -208,9 +214,11 @@ class TrackStore:
             return
         names = np.asarray(buf.namespaces, dtype=object)
         ns_of = buf.ns_index[held]
-        counts = np.bincount(ns_of, minlength=len(names))
+        source = self.sources.sources(buf.namespaces)  # namespaces seen in one message only are no trackers
+        own_source = self.sources.is_source(ns)
+        counts = np.where(source, np.bincount(ns_of, minlength=len(names)), 0)
         own = buf._ns_lookup.get(ns, -1)
-        n_active = int((counts > 0).sum()) + (own < 0 or counts[own] == 0)
+        n_active = int((counts > 0).sum()) + (own_source and (own < 0 or counts[own] == 0))
         share = max(buf.capacity // max(n_active, 1), 1)
         own_count = int(counts[own]) if own >= 0 else 0
         excess = np.maximum(counts - share, 0)
@@ -227,6 +235,9 @@ class TrackStore:
         tier[over & ~established] = 0
         tier[(ns_of == own) & ~established & unseen_step] = 1
         tier[over & established] = 2
+        tier[~source[ns_of] & ~established] = -1  # a one-message namespace's tracks go first, to anyone
+        if not own_source:
+            tier[tier >= 0] = 9  # a namespace's first message takes no tracker's slot
         cand = np.flatnonzero(free_to_take & (tier < 9))
         if not len(cand):
             return
@@ -238,7 +249,7 @@ class TrackStore:
         first = np.searchsorted(sorted_ns, sorted_ns, side="left")
         rank = np.empty(len(cand), dtype=np.int64)
         rank[order] = np.arange(len(cand)) - first
-        limited = (tier[cand] == 1) | (rank < excess[cand_ns])
+        limited = (tier[cand] == -1) | (tier[cand] == 1) | (rank < excess[cand_ns])
         victims = held[cand[limited][:needed]]
         if len(victims):
             detail = (f"max_tracks = {buf.capacity} is full: forgot unconfirmed tracks or those of a namespace over its "
