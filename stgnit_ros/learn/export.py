@@ -175,12 +175,13 @@ def export_checkpoint(checkpoint: Path | str, out_dir: Path | str | None = None,
             warnings.simplefilter("ignore")  # the tracer's notes on shapes read as Python numbers and the legacy exporter's
             torch.onnx.export(module, args, str(files[stage]), dynamo=False, opset_version=OPSET, input_names=names,
                               output_names=list(OUTPUTS[stage]), dynamic_axes=axes, do_constant_folding=True)
+        used = graph_inputs(files[stage])  # the exporter drops inputs the stage does not read
         meta["stages"][stage] = {
             "file": files[stage].name,
-            "inputs": {k: {"dtype": str(values[k].dtype), "shape": _shape(values[k].shape, axes[k])} for k in names},
-            "outputs": list(OUTPUTS[stage]),
+            "inputs": {k: {"dtype": str(values[k].dtype), "shape": _shape(values[k].shape, axes[k])} for k in names if k in used},
+            "outputs": {k: _shape(v.shape, OUTPUT_AXES[k]) for k, v in zip(OUTPUTS[stage], _torch_outputs(module, args))},
         }
-    files["config"].write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
+    files["config"].write_text(json.dumps(meta, indent=1) + "\n")
     diff = verify_export(model, files, calls) if verify else float("nan")
     if verify and not diff <= 1e-4:
         raise RuntimeError(f"{checkpoint.name}: ONNX Runtime differs from torch by {diff:.3g} on the example")
@@ -189,6 +190,20 @@ def export_checkpoint(checkpoint: Path | str, out_dir: Path | str | None = None,
 
 def _shape(shape: tuple[int, ...], axes: dict[int, str]) -> list[int | str]:
     return [axes.get(k, int(s)) for k, s in enumerate(shape)]
+
+
+def _torch_outputs(module: StageModule, args: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
+    with torch.no_grad():
+        return module(*args)
+
+
+def graph_inputs(path: Path) -> list[str]:
+    """Names of the inputs of the ONNX graph at ``path``, in order."""
+    import onnx
+
+    graph = onnx.load(str(path)).graph
+    init = {i.name for i in graph.initializer}
+    return [i.name for i in graph.input if i.name not in init]
 
 
 def verify_export(model: STGNIT, files: dict[str, Path], calls: dict[str, dict[str, np.ndarray]]) -> float:

@@ -118,11 +118,18 @@ def test_sidecar_names_every_input_and_the_config(exported: tuple[Path, str]) ->
     path, _ = exported
     meta = json.loads(onnx_paths(path)["config"].read_text())
     assert StgnitConfig.from_dict(meta["config"]) == TwoPassPredictor.load(path).config
+    import onnxruntime as ort
+
+    for stage, info in meta["stages"].items():  # the sidecar lists exactly the graph's inputs, with their shapes
+        sess = ort.InferenceSession(str(path.with_name(info["file"])), providers=["CPUExecutionProvider"])
+        assert list(info["inputs"]) == [i.name for i in sess.get_inputs()], stage
+        assert list(info["outputs"]) == [o.name for o in sess.get_outputs()], stage
     decode_inputs = meta["stages"]["decode"]["inputs"]
-    for name in ("features", "codes", "node_mask", "nodes", "hidden", "edges", "edge_slot", "sender", "slot_mask", "rows"):
+    for name in ("node_mask", "nodes", "hidden", "edges", "edge_slot", "sender", "slot_mask", "rows"):
         assert name in decode_inputs
-    assert decode_inputs["features"]["shape"] == ["B", 8, "N", 4]
+    assert meta["stages"]["nodes"]["inputs"]["features"]["shape"] == ["B", 8, "N", 4]
     assert meta["stages"]["edges"]["inputs"]["pairs"]["shape"] == ["P", 3]
+    assert meta["stages"]["decode"]["outputs"]["paths"] == ["B", 3, 12, "N", 2]
 
 
 def test_stale_or_missing_files_are_refused(exported: tuple[Path, str], tmp_path: Path) -> None:
