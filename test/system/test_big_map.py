@@ -1,6 +1,7 @@
-"""A 4000 x 4000 cluttered map arriving while tracks flow over DDS does not stall the tick (issue 11 item 5):
-the map is converted on the node's worker thread; the predicted-paths stamps (the ticks' scheduled times)
-show no gap longer than 2 periods."""
+"""A 4000 x 4000 cluttered map arriving while tracks flow over DDS does not stall the tick: the map is converted on
+the node's worker thread. Observed from the subscriber's side, on its own clock: the predicted paths keep arriving,
+no gap between two arrivals longer than 2 periods, and the node's missed-tick counter agrees with the periods
+missing between the arrivals (a deliberate 1.2 s stall of the executor included, so the counter has misses to count)."""
 
 from __future__ import annotations
 
@@ -9,23 +10,30 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sensor_msgs.msg import PointCloud2
 
 from stgnit_ros.core.obstacles import OccupancyMap
-from stgnit_ros.ros.messages import occupancy_grid_message, stamp_to_ns, track_markers_message
+from stgnit_ros.ros.messages import occupancy_grid_message, track_markers_message
 from stgnit_ros.ros.node import PredictorNode
 from test.ros.test_node import Harness, model_override, spin_until, walkers
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 
-PERIOD_NS = 400_000_000
+PERIOD_S = 0.4
 
 
 def test_big_map_does_not_stall_the_tick(small_checkpoint: Path) -> None:
+    """Catches a conversion on the executor's thread (the arrivals stop for the seconds it takes) and a missed-tick
+    counter that does not count the periods with no tick (the stall's 2 missing periods)."""
     rng = np.random.default_rng(0)
     occupied = rng.random((4000, 4000)) < 0.6  # 9.6 million occupied cells of 5 cm (clutter): 250 000 pooled points
     grid = OccupancyMap(occupied, 0.05, np.array([-100.0, -100.0]), "map")
     predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint))
     harness = Harness(predictor)
+    #: (the subscriber's monotonic clock at each predicted_points arrival, the node's missed ticks then)
+    arrivals: list[tuple[float, int]] = []
+    harness.node.create_subscription(PointCloud2, "predicted_points",
+                                     lambda msg: arrivals.append((time.monotonic(), predictor.service.missed_ticks)), 20)
     try:
         big = occupancy_grid_message(grid, harness.node.get_clock().now().nanoseconds)
         start, last = time.monotonic(), [0.0]
@@ -40,20 +48,27 @@ def test_big_map_does_not_stall_the_tick(small_checkpoint: Path) -> None:
 
         assert spin_until(harness.executor, lambda: harness.tracks_reliable.get_subscription_count() == 1, 10.0)
         assert spin_until(harness.executor, lambda: any(harness.predicted_ids(m) == {1, 2, 3} for m in harness.paths), 15.0, publish)
-        first = len(harness.paths)
+        first = len(arrivals)
         harness.map_pub.publish(big)
         assert spin_until(harness.executor, lambda: predictor.service.map is not None, 20.0, publish)
         assert predictor.service.map.occupied.shape == (4000, 4000)
         spin_until(harness.executor, lambda: False, 2.0, publish)  # and predicting with it
-        stamps = np.array([stamp_to_ns(m.markers[0].header.stamp) for m in harness.paths[first - 1:] if m.markers])
-        gaps = np.diff(stamps)
+        during = np.array([t for t, _ in arrivals[first - 1:]])
+        gaps = np.diff(during)
         assert len(gaps) >= 5
-        assert gaps.max() <= 2 * PERIOD_NS, (gaps / 1e9).tolist()
+        assert gaps.max() <= 2 * PERIOD_S, gaps.tolist()  # the subscriber never waited 2 periods for the next tick
         assert harness.predicted_ids(harness.paths[-1]) == {1, 2, 3}
-        # every tick publishes a cloud stamped with its due time: the periods missing between them are the service's missed ticks
-        spin_until(harness.executor, lambda: False, 0.3)
-        cloud_stamps = np.array([stamp_to_ns(c.header.stamp) for c in harness.points])
-        missed = int((np.diff(cloud_stamps) // PERIOD_NS - 1).sum())
-        assert predictor.service.missed_ticks == missed
+
+        # A stall of the executor (1.2 s: 3 periods with no tick) and 2 s more: the periods missing between the
+        # arrivals, on the subscriber's clock, are the ticks the node counts as missed.
+        before = len(arrivals)
+        time.sleep(1.2)
+        spin_until(harness.executor, lambda: False, 2.0, publish)
+        spin_until(harness.executor, lambda: False, 0.3)  # the last one in flight arrives
+        (t0, missed0), (t1, missed1) = arrivals[before - 1], arrivals[-1]
+        ticks_seen = len(arrivals) - before  # after the one at t0
+        periods = round((t1 - t0) / PERIOD_S)
+        assert periods - ticks_seen >= 2  # the stall is seen by the subscriber
+        assert missed1 - missed0 == periods - ticks_seen
     finally:
         harness.close()
