@@ -65,10 +65,13 @@ def test_big_map_does_not_stall_the_tick(small_checkpoint: Path) -> None:
         time.sleep(1.2)
         spin_until(harness.executor, lambda: False, 2.0, publish)
         spin_until(harness.executor, lambda: False, 0.3)  # the last one in flight arrives
-        (t0, missed0), (t1, missed1) = arrivals[before - 1], arrivals[-1]
-        ticks_seen = len(arrivals) - before  # after the one at t0
-        periods = round((t1 - t0) / PERIOD_S)
-        assert periods - ticks_seen >= 2  # the stall is seen by the subscriber
-        assert missed1 - missed0 == periods - ticks_seen
+        times = np.array([t for t, _ in arrivals[before - 1:]])
+        # each arrival's period on the timer's grid (its phase from the median offset, so one late arrival at either end
+        # does not shift the count)
+        offset = np.median((times - times[0] + PERIOD_S / 2) % PERIOD_S - PERIOD_S / 2)
+        slot = np.round((times - times[0] - offset) / PERIOD_S).astype(int)
+        missing = int(slot[-1] - slot[0]) - (len(times) - 1)
+        assert missing >= 2  # the stall is seen by the subscriber
+        assert arrivals[-1][1] - arrivals[before - 1][1] == missing
     finally:
         harness.close()
