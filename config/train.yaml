@@ -43,8 +43,8 @@ ordering:
   fd: 0.0   # measured: 3-4 % better on univ (first network), equal on hotel (runs/sweep A vs C)
 obstacles:
   enabled: true
-  od: 0.8
-  max_nodes: 48
+  obstacle_distance: 0.8
+  max_obstacle_nodes: 48
   cell_size: 0.4
 train:
   lr: 0.001

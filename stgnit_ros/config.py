@@ -144,10 +144,11 @@ class ObstacleConfig:
     """Static obstacle nodes from an occupancy grid (second pass)."""
 
     enabled: bool = True
-    od: float = 0.8  # cells within this distance of a first-pass point become nodes
-    max_nodes: int = 48  # cap, nearest first, so cost stays bounded
+    #: Pooled cells within this distance (m) of a first-pass point become nodes (the paper's ``od``).
+    obstacle_distance: float = 0.8
+    #: Cap on the nodes, nearest first, so cost stays bounded.
+    max_obstacle_nodes: int = 48
     cell_size: float = 0.4  # occupied cells are pooled to this size first
-    occupied_threshold: int = 65  # OccupancyGrid value at/above which a cell is occupied
     #: Our addition (core/stopping.py): after the second pass, a predicted path that would enter an
     #: occupied cell stops before it (a planner is never told that a person walks through a wall).
     stop_at_obstacles: bool = True
@@ -194,6 +195,26 @@ class TrainConfig:
     ema_decay: float = 0.0
 
 
+#: Keys of configs and checkpoints written before the settings got the node's names: ``{section: {old: new}}``.
+RENAMED_KEYS: dict[str, dict[str, str]] = {"obstacles": {"od": "obstacle_distance", "max_nodes": "max_obstacle_nodes"}}
+#: Keys such configs carry that are no model setting: ``occupied_threshold`` is the node's alone (``ServiceConfig``;
+#: the grids of the datasets come with their own occupancy).
+DROPPED_KEYS: dict[str, frozenset[str]] = {"obstacles": frozenset({"occupied_threshold"})}
+
+
+def current_keys(section: str, values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` of config ``section`` with old keys renamed (:data:`RENAMED_KEYS`) and dropped ones left out
+    (:data:`DROPPED_KEYS`); a key given under both its old and its new name is an error."""
+    renamed = RENAMED_KEYS.get(section, {})
+    out = {k: v for k, v in values.items() if k not in renamed and k not in DROPPED_KEYS.get(section, frozenset())}
+    for old, new in renamed.items():
+        if old in values:
+            if new in values and values[new] != values[old]:
+                raise ValueError(f"{section}: {old} = {values[old]!r} and {new} = {values[new]!r} name one setting")
+            out.setdefault(new, values[old])
+    return out
+
+
 #: Settings of the first network (checkpoints written before STGN-IT v2 carry none of these keys).
 LEGACY_MODEL: dict[str, Any] = {"compensation": "fill", "adjacency": "scalar", "edge_message": False, "mode_head": False}
 
@@ -214,13 +235,13 @@ class StgnitConfig:
         """From :meth:`to_dict` output (or a config file). With ``checkpoint``, the config of a
         checkpoint of the first network (no ``compensation`` key) gets that network's settings
         (:data:`LEGACY_MODEL`), so it still loads and runs."""
-        model = dict(data.get("model", {}))
+        model = current_keys("model", dict(data.get("model", {})))
         if checkpoint and "compensation" not in model:
             model = {**LEGACY_MODEL, **model}
         return cls(
             model=build_dataclass(ModelConfig, model),
-            ordering=build_dataclass(OrderingConfig, data.get("ordering", {})),
-            obstacles=build_dataclass(ObstacleConfig, data.get("obstacles", {})),
+            ordering=build_dataclass(OrderingConfig, current_keys("ordering", dict(data.get("ordering", {})))),
+            obstacles=build_dataclass(ObstacleConfig, current_keys("obstacles", dict(data.get("obstacles", {})))),
         )
 
 

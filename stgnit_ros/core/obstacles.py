@@ -4,8 +4,8 @@ An :class:`OccupancyMap` holds an occupancy grid as an array plus resolution and
 origin (the world position of the corner of cell ``[0, 0]``, as in
 ``nav_msgs/OccupancyGrid``; rows go along +y, columns along +x). It is converted
 once per new grid into pooled obstacle points; :class:`ObstacleNodes` then picks,
-per prediction, the points within ``od`` of any first-pass predicted point,
-nearest first, capped at ``max_nodes``.
+per prediction, the points within ``obstacle_distance`` of any first-pass predicted point,
+nearest first, capped at ``max_obstacle_nodes``.
 """
 
 from __future__ import annotations
@@ -155,30 +155,30 @@ class ObstacleNodes:
         self.points = pooled_obstacle_points(grid, self.config.cell_size)
         grid.occupied_table()  # for the stop layer (core/stopping.py), made here with the pooling, not in a tick
         self.transform = transform
-        self._index: GridIndex | None = None  # the points in cells of side od, made once per grid (and od)
+        self._index: GridIndex | None = None  # the points in cells of side obstacle_distance, made once per grid (and distance)
 
     def _grid_index(self) -> GridIndex:
-        size = max(float(self.config.od), 1e-6)
+        size = max(float(self.config.obstacle_distance), 1e-6)
         if self._index is None or self._index.size != size:
             self._index = GridIndex(self.points, size)
         return self._index
 
     def select(self, path_points: np.ndarray) -> np.ndarray:
-        """``[M, 2]`` obstacle points within ``od`` of any of ``path_points`` ``[P, 2]``.
+        """``[M, 2]`` obstacle points within ``obstacle_distance`` of any of ``path_points`` ``[P, 2]``.
 
         Nearest first (by distance to the closest path point), at most
-        ``max_nodes``; ties broken by position so the result is deterministic.
+        ``max_obstacle_nodes``; ties broken by position so the result is deterministic.
         """
         pts = np.asarray(path_points, dtype=np.float64).reshape(-1, 2)
         pts = pts[np.isfinite(pts).all(axis=1)]
-        if len(self.points) == 0 or len(pts) == 0 or self.config.max_nodes <= 0:
+        if len(self.points) == 0 or len(pts) == 0 or self.config.max_obstacle_nodes <= 0:
             return np.zeros((0, 2))
         if self.transform is not None:
             return self.transform.apply(self._select(self.transform.inverse().apply(pts)))
         return self._select(pts)
 
     def _select(self, pts: np.ndarray) -> np.ndarray:
-        idx, _, dist = self._grid_index().query(pts, self.config.od)  # every (point, path point) pair within od
+        idx, _, dist = self._grid_index().query(pts, self.config.obstacle_distance)  # every (point, path point) pair that near
         if len(idx) == 0:
             return np.zeros((0, 2))
         first = np.lexsort((dist, idx))  # per point, its nearest path point first
@@ -186,4 +186,4 @@ class ObstacleNodes:
         keep[1:] = idx[first][1:] != idx[first][:-1]
         cand, dist = idx[first][keep], dist[first][keep]
         order = np.lexsort((self.points[cand, 1], self.points[cand, 0], dist))
-        return self.points[cand[order[: self.config.max_nodes]]]
+        return self.points[cand[order[: self.config.max_obstacle_nodes]]]

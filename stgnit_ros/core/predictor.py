@@ -1,7 +1,7 @@
 """The two-pass STGN-IT predictor: histories (+ optional grid) in, paths out.
 
 Pass 1 predicts every track that meets the condition; occupied cells within
-``od`` of any pass-1 point become static obstacle nodes; pass 2 predicts again
+``obstacle_distance`` of any pass-1 point become static obstacle nodes; pass 2 predicts again
 with them. With ``ObstacleConfig.stop_at_obstacles`` (default), pass-2 paths
 then stop before the first occupied cell they would enter (``core/stopping.py``).
 Nodes are put in DBSCAN order for the network and the outputs are returned in

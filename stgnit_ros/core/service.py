@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from stgnit_ros.config import T_OBS, T_PRED
+from stgnit_ros.config import T_OBS
 from stgnit_ros.core.alignment import TickClock, align_paths
 from stgnit_ros.core.fallback import STATIONARY, fallback_paths
 from stgnit_ros.core.frames import to_global_frame
@@ -50,7 +50,7 @@ from stgnit_ros.core.history import complete_condition, observed_mask
 from stgnit_ros.core.inference import BackendUnavailable
 from stgnit_ros.core.maps import MapStore, PreparedMap
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
-from stgnit_ros.core.output_ids import PublishedTracks
+from stgnit_ros.core.overrides import NODE_OVER_CHECKPOINT, describe, differences, effective_config
 from stgnit_ros.core.predictor import Prediction, TwoPassPredictor
 from stgnit_ros.core.selection import fallback_tracks, model_input, scene_groups
 from stgnit_ros.core.service_config import ServiceConfig, step_ns
@@ -94,7 +94,8 @@ class PredictionService:
         self.dropped = self.counters.dropped
         self.skipped = self.counters.skipped
         self.predictor = predictor
-        self._trained_limits = {k: getattr(predictor.config.model, k) for k in config.graph_limits()}
+        #: The checkpoint's settings; the node's values of ``core/overrides.py`` replace some of them.
+        self.trained = predictor.config
         self._lock = threading.RLock()
         self.step_ns = step_ns()
         self.tracks = TrackStore(config, self.counters, self.step_ns)
@@ -107,14 +108,13 @@ class PredictionService:
         self.last_result: TickResult | None = None
         #: Seconds per stage of the last tick: ``buffers`` and the predictor's stages (see ``TwoPassPredictor.timings``).
         self.tick_timings: dict[str, float] = {}
-        #: Output ids of the published tracks (``core/output_ids.py``), held back the horizon plus the markers' lifetime.
-        self.published = PublishedTracks(config.max_tracks, T_PRED * self.step_ns + 3 * config.period_ns)
+        self._published_ids = np.zeros(0, dtype=np.int64)
         self._reported_dropped: dict[str, int] = {}
         self.config = config
         self._apply(config)
-        limits = config.graph_limits()
-        if limits != self._trained_limits:
-            self.log(logging.INFO, f"edges: {limits} (node parameters) instead of the checkpoint's {self._trained_limits}")
+        diffs = differences(config, self.trained)
+        if diffs:
+            self.log(logging.INFO, f"node parameters over the checkpoint's settings: {describe(diffs)}")
 
     @property
     def buffers(self) -> TrackBuffers:
@@ -167,21 +167,10 @@ class PredictionService:
     # --- parameters ---------------------------------------------------------------
 
     def _apply(self, config: ServiceConfig) -> None:
-        """Make ``config`` current: the predictor's edge, ordering and obstacle settings, the derived figures."""
-        predictor = self.predictor
-        obstacles = replace(  # the checkpoint's other obstacle settings (cell size, stop layer) are kept
-            predictor.config.obstacles,
-            enabled=config.use_obstacles,
-            od=config.obstacle_distance,
-            max_nodes=config.max_obstacle_nodes,
-            occupied_threshold=config.occupied_threshold,
-        )
-        predictor.config = replace(
-            predictor.config,
-            model=replace(predictor.config.model, **config.graph_limits()),
-            ordering=replace(predictor.config.ordering, enabled=config.use_clustering),
-            obstacles=obstacles,
-        )
+        """Make ``config`` current: the predictor's edge, ordering and obstacle settings (``core/overrides.py``), the
+        track store's limits, the map's threshold."""
+        self.predictor.config = effective_config(config, self.trained)
+        obstacles = self.predictor.config.obstacles
         threshold_changed = config.occupied_threshold != self.config.occupied_threshold
         self.config = config
         self._delay_ns = round(config.tick_delay_s * 1e9)
@@ -214,7 +203,9 @@ class PredictionService:
             diff = {k: (getattr(old, k), getattr(new, k)) for k in changes if getattr(old, k) != getattr(new, k)}
             self._apply(new)
         if diff:
-            self.log(logging.INFO, "reconfigured: " + ", ".join(f"{k} {a!r} -> {b!r}" for k, (a, b) in diff.items()))
+            over = differences(self.config, self.trained)
+            notes = {k: f" (checkpoint {'.'.join(NODE_OVER_CHECKPOINT[k])} {over[k][1]!r})" for k in diff if k in over}
+            self.log(logging.INFO, "reconfigured: " + ", ".join(f"{k} {a!r} -> {b!r}{notes.get(k, '')}" for k, (a, b) in diff.items()))
 
     def set_frame_lookup(self, lookup: FrameLookup | None) -> None:
         """Where transforms to ``global_frame`` come from (tf2 in the node); None = accept ``global_frame`` only."""
@@ -242,7 +233,7 @@ class PredictionService:
             return False
         self.log(logging.WARNING, f"clock jumped back by {(last_ns - now_ns) / 1e9:.3f} s ({what}): clearing all tracks")
         self.tracks.clear()
-        self.published.clear()
+        self._published_ids = np.zeros(0, dtype=np.int64)
         self.clock.reset()
         return True
 
@@ -339,10 +330,10 @@ class PredictionService:
         fb = self._fallback_tracks(history, predicted, buf.last_stamp[slots], now_ns)
         fb_paths, fb_kind = fallback_paths(history[:, fb], shift=shift[fb])
         fb_ids = buf.ids[slots[fb]]
-        pub = np.concatenate([np.flatnonzero(predicted), np.flatnonzero(fb)])
-        out_ids, w_out, w_ns, w_ids = self.published.update(slots[pub], namespaces[pub], buf.ids[slots[pub]],
-                                                             buf.first_stamp[slots[pub]], now_ns)
-        self._check_duplicate_ids(out_ids, now_ns)
+        self._check_duplicate_ids(np.concatenate([ids, fb_ids]), now_ns)
+        published = np.unique(np.concatenate([ids, fb_ids]))
+        withdrawn = np.setdiff1d(self._published_ids, published)
+        self._published_ids = published
         self.ticks += 1
         result = TickResult(
             stamp_ns=stamp_ns,
@@ -357,11 +348,7 @@ class PredictionService:
             predicted=predicted,
             obstacles=pred.obstacles,
             first_pass_only=nodes is None,
-            withdrawn_ids=w_ids,
-            withdrawn_namespaces=w_ns,
-            withdrawn_output_ids=w_out,
-            output_ids=out_ids[: len(ids)],
-            fallback_output_ids=out_ids[len(ids):],
+            withdrawn_ids=withdrawn,
             probabilities=pred.probabilities[:k][:, predicted],
             ranked=bool(getattr(self.predictor, "ranked", False)),
             guess_first=getattr(self.predictor, "lead", None) is not None,
@@ -423,7 +410,7 @@ class PredictionService:
     def _check_duplicate_ids(self, ids: np.ndarray, now_ns: int) -> None:
         _, counts = np.unique(ids, return_counts=True)
         dup = int((counts - 1).sum())
-        self.reject("duplicate_output_id", dup, "two published tracks got one output id (an internal error)", now_ns)
+        self.reject("duplicate_output_id", dup, "tracks of different namespaces share an id; set track_namespaces", now_ns)
 
     # --- health -----------------------------------------------------------------
 

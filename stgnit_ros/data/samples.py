@@ -14,7 +14,7 @@ history position, futures untouched, so the network learns to smooth a tracker's
 
 Obstacle nodes during training are chosen as at inference: the model's own
 first pass (no gradient) predicts every scene with a map; occupied cells within
-``od`` of its paths become the obstacle nodes of the second pass, which is the
+``obstacle_distance`` of its paths become the obstacle nodes of the second pass, which is the
 pass trained (:func:`two_pass_scenes`). Scenes without a map, or whose first
 pass comes near no obstacle, train on their first pass as they run.
 """
@@ -120,7 +120,7 @@ class TrainingSamples:
         self, i: int, item: tuple[SceneGraph, np.ndarray, np.ndarray, np.ndarray], first_paths: np.ndarray
     ) -> SceneGraph | None:
         """Window ``i``'s second-pass scene given its :meth:`inputs` ``item`` and the first-pass paths
-        ``[K, T_pred, N, 2]`` (scene-relative, model order), or None when no obstacle cell is within ``od`` of them."""
+        ``[K, T_pred, N, 2]`` (scene-relative, model order), or None when no obstacle cell is within ``obstacle_distance`` of them."""
         nodes = self.obstacle_nodes(i)
         scene, hist, predict, future = item
         if nodes is None or not scene.predict.any():

@@ -28,11 +28,11 @@ def test_from_values_threshold_and_unknown():
 def test_selection_within_distance_nearest_first_capped():
     g = _grid()
     path = np.array([[0.05, 0.0], [0.05, 0.1]])  # 0.45 m from the (0.05, 0.55) cell
-    sel = ObstacleNodes(g, ObstacleConfig(od=0.8, cell_size=0.1)).select(path)
+    sel = ObstacleNodes(g, ObstacleConfig(obstacle_distance=0.8, cell_size=0.1)).select(path)
     assert np.allclose(sel, [[0.05, 0.55]])
-    wide = ObstacleNodes(g, ObstacleConfig(od=5.0, cell_size=0.1, max_nodes=2)).select(path)
+    wide = ObstacleNodes(g, ObstacleConfig(obstacle_distance=5.0, cell_size=0.1, max_obstacle_nodes=2)).select(path)
     assert np.allclose(wide, [[0.05, 0.55], [-0.95, 0.05]])  # the two nearest of three
-    none = ObstacleNodes(g, ObstacleConfig(od=0.3, cell_size=0.1)).select(path)
+    none = ObstacleNodes(g, ObstacleConfig(obstacle_distance=0.3, cell_size=0.1)).select(path)
     assert none.shape == (0, 2)
 
 

@@ -288,7 +288,7 @@ def test_reconfigure_applies_tunables(small_checkpoint: Path) -> None:
     assert r.paths.shape[0] == 3 and len(r.obstacles) == 0
     service.reconfigure({"num_modes": 1, "occupied_threshold": 50, "obstacle_distance": 1.5, "edge_radius": 0.0,
                          "tick_delay_s": 0.2, "publish_fallback": False})
-    assert service.config.num_modes == 1 and service.obstacle_nodes.config.od == 1.5
+    assert service.config.num_modes == 1 and service.obstacle_nodes.config.obstacle_distance == 1.5
     assert len(service.obstacle_nodes.points) > 0  # the held grid's values were thresholded again
     assert service.predictor.config.model.edge_radius is None
     observe(service, [1, 2, 3], B0 + 3 * STEP)
@@ -310,7 +310,6 @@ def test_a_threshold_that_occupies_the_same_cells_keeps_the_map(small_checkpoint
     service.reconfigure({"occupied_threshold": 70})  # 100 stays occupied, 0 stays free
     assert service.config.occupied_threshold == 70
     assert service.map is grid and service.obstacle_nodes is nodes and len(nodes.points) > 0
-    assert service.predictor.config.obstacles.occupied_threshold == 70
 
 
 @pytest.mark.parametrize(("changes", "reason"), [
