@@ -402,6 +402,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params-file", type=Path, help="node parameters (config/predictor.yaml format)")
     parser.add_argument("--model-path", help="checkpoint (overrides the params file)")
     parser.add_argument("--device", help="torch device (overrides the params file)")
+    parser.add_argument("--backend", choices=["onnxruntime", "torch"], help="network backend (overrides the params file; default onnxruntime)")
     parser.add_argument("--tracks-topic", default=TRACKS_TOPIC)
     parser.add_argument("--map-topic", default=MAP_TOPIC)
     parser.add_argument("--tf-topic", default=TF_TOPIC, help="tf2_msgs/TFMessage topic of the dynamic transforms")
@@ -412,7 +413,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] %(message)s")
     try:
         config = ServiceConfig.from_params_file(args.params_file) if args.params_file else ServiceConfig()
-        overrides = {"model_path": args.model_path, "device": args.device}
+        overrides = {"model_path": args.model_path, "device": args.device, "backend": args.backend}
         config = replace(config, **{k: v for k, v in overrides.items() if v is not None})
         result = replay(args.bag, config, args.out, tracks_topic=args.tracks_topic, map_topic=args.map_topic,
                         cvm3_angle_deg=args.cvm3_angle_deg, tf_topic=args.tf_topic, tf_static_topic=args.tf_static_topic)

@@ -66,5 +66,7 @@ none:
   lz4: installed with rosbags (its dependency), used to read lz4-compressed MCAP chunks
   backports: backports.zstd, installed with rosbags (its dependency), for zstd-compressed MCAP chunks
   PIL: Pillow, only for training on the ETH/UCY dataset's obstacle images (stgnit-train; requirements.txt)
+  onnx: only stgnit-export (writing the ONNX graphs; requirements-train.txt); rosdep python.yaml has no onnx key
+    (only python3-onnxruntime-pip and python3-onnxruntime-gpu-pip), so it is installed with pip where models are exported
   jupedsim: the crowd simulator for the bundled scenes only (requirements-sim.txt), not a node dependency
   shapely: installed with jupedsim (requirements-sim.txt), not a node dependency
