@@ -402,7 +402,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params-file", type=Path, help="node parameters (config/predictor.yaml format)")
     parser.add_argument("--model-path", help="checkpoint (overrides the params file)")
     parser.add_argument("--device", help="torch device (overrides the params file)")
-    parser.add_argument("--backend", choices=["onnxruntime", "torch"], help="network backend (overrides the params file; default onnxruntime)")
+    parser.add_argument("--backend", choices=["onnxruntime", "torch"],
+                        help="network backend (overrides the params file; default onnxruntime)")
     parser.add_argument("--tracks-topic", default=TRACKS_TOPIC)
     parser.add_argument("--map-topic", default=MAP_TOPIC)
     parser.add_argument("--tf-topic", default=TF_TOPIC, help="tf2_msgs/TFMessage topic of the dynamic transforms")
