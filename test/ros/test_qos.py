@@ -27,13 +27,13 @@ def test_messages_lost_before_the_callback_are_counted(small_checkpoint: Path) -
     executor.add_node(feeder)
     pub = feeder.create_publisher(MarkerArray, "tracks", QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
     received = [0]
-    original = predictor.callbacks.on_tracks
+    original = predictor.callbacks.on_track_update  # every tracks message the callback took, converted
 
-    def counting(msg, receive_ns):
+    def counting(update, receive_ns):
         received[0] += 1
-        original(msg, receive_ns)
+        original(update, receive_ns)
 
-    predictor.callbacks.on_tracks = counting
+    predictor.callbacks.on_track_update = counting
     ids = np.arange(10)
 
     def message(k: int) -> MarkerArray:
