@@ -136,6 +136,8 @@ class Run:
         assert self.node.lifecycle_state == "active"
         self.before: list[tuple] = []
         self.outputs: list[tuple] = []
+        #: ``predicted_costmap`` of each tick in ``outputs``.
+        self.costmaps: list[Any] = []
 
     @property
     def service(self):
@@ -150,6 +152,8 @@ class Run:
                 out = cb.on_tick(t)
                 assert out is not None, dict(self.service.dropped)
                 into.append(out)
+                if into is self.outputs:
+                    self.costmaps.append(cb.costmap)
 
     def results(self):
         return [r for r, _, _ in self.outputs]
@@ -160,6 +164,10 @@ class Run:
     def cloud_sizes(self) -> list[int]:
         """Points of the model's paths in each cloud (not the fallbacks')."""
         return [int((cloud_points(c)["source"] == SOURCE_MODEL).sum()) for _, _, c in self.outputs]
+
+    def cost_values(self) -> list[np.ndarray]:
+        """``[H, W]`` cell values of each ``predicted_costmap``."""
+        return [np.frombuffer(bytes(m.data), dtype=np.int8).reshape(m.info.height, m.info.width) for m in self.costmaps]
 
     def obstacle_counts(self) -> list[int]:
         return [len(r.obstacles) for r in self.results()]
@@ -304,6 +312,43 @@ def tighter_tolerance(control: Run, tuned: Run) -> None:  # history_tolerance_s 
     assert np.isfinite(control.last().history).any() and len(control.last().ids) == 4
 
 
+def higher_points(control: Run, tuned: Run) -> None:  # cloud_z_m 0.5 -> 1.2
+    for (_, _, c), (_, _, t) in zip(control.outputs, tuned.outputs):
+        assert np.all(cloud_points(t)["z"] == np.float32(1.2)) and np.all(cloud_points(c)["z"] == np.float32(0.5))
+
+
+def fewer_costly_cells(control: Run, tuned: Run) -> None:  # cost_grid_horizon_s 2.4 -> 0.4: one step ahead only
+    for c, t in zip(control.cost_values(), tuned.cost_values()):
+        assert 0 < (t > 0).sum() < (c > 0).sum()
+
+
+def slower_decay(control: Run, tuned: Run) -> None:  # cost_grid_decay_s 1.2 -> 100: the far steps cost almost as much
+    for c, t in zip(control.cost_values(), tuned.cost_values()):
+        assert c.shape == t.shape and (t >= c).all() and t.astype(int).sum() > c.astype(int).sum()
+
+
+def wider_cost(control: Run, tuned: Run) -> None:  # cost_grid_radius_m 0.3 -> 1.0
+    for c, t in zip(control.cost_values(), tuned.cost_values()):
+        assert (t > 0).sum() > (c > 0).sum()
+
+
+def coarser_cost(control: Run, tuned: Run) -> None:  # cost_grid_resolution_m 0.1 -> 0.5
+    for c, t in zip(control.costmaps, tuned.costmaps):
+        assert t.info.resolution == pytest.approx(0.5) and c.info.resolution == pytest.approx(0.1)
+        assert t.info.width * t.info.height < c.info.width * c.info.height
+
+
+def smaller_cost_grid(control: Run, tuned: Run) -> None:  # cost_grid_size_m 30 -> 2
+    for c, t in zip(control.costmaps, tuned.costmaps):
+        assert max(t.info.width, t.info.height) * t.info.resolution <= 2.0 + 2 * t.info.resolution
+        assert max(c.info.width, c.info.height) * c.info.resolution > 4.0
+
+
+def capped_cost(control: Run, tuned: Run) -> None:  # cost_grid_max_value 98 -> 10
+    for c, t in zip(control.cost_values(), tuned.cost_values()):
+        assert 0 < t.max() <= 10 < c.max()
+
+
 CROWD = Scene(walkers=30, spacing=3.0)
 
 TABLE: dict[str, Row] = {
@@ -331,6 +376,13 @@ TABLE: dict[str, Row] = {
     "max_predicted_tracks": Row(2, capped_predictions),
     "max_speed_mps": Row(0.5, slow_limit),
     "scene_split_m": Row(1.0, split_scenes),
+    "cloud_z_m": Row(1.2, higher_points),
+    "cost_grid_horizon_s": Row(0.4, fewer_costly_cells),
+    "cost_grid_decay_s": Row(100, slower_decay),  # an integer for a float
+    "cost_grid_radius_m": Row(1.0, wider_cost),
+    "cost_grid_resolution_m": Row(0.5, coarser_cost),
+    "cost_grid_size_m": Row(2.0, smaller_cost_grid),
+    "cost_grid_max_value": Row(10, capped_cost),
     "history_sampling": Row("latest", latest_detection_history, Scene(stamp_offset_s=-0.15)),
     "history_tolerance_s": Row(0.02, tighter_tolerance, Scene(stamp_offset_s=-0.05)),
 }
