@@ -103,20 +103,20 @@ class GridIndex:
         else:
             self._start = self._count = np.zeros(0, dtype=np.int64)
             self._cells = np.zeros((0, 2), dtype=np.int64)
+        u = self._cells
+        self._lo = (u.min(axis=0) - 1) if len(u) else np.zeros(2, dtype=np.int64)
+        self._span = (u.max(axis=0) - self._lo + 2) if len(u) else np.ones(2, dtype=np.int64)
+        self._keys = (u[:, 0] - self._lo[0]) * self._span[1] + (u[:, 1] - self._lo[1])  # increasing
 
     def _find(self, cells: np.ndarray) -> np.ndarray:
         """``[Q]`` index of each of ``cells [Q, 2]`` among the occupied cells, -1 where empty."""
-        u = self._cells
-        if len(u) == 0 or len(cells) == 0:
+        if len(self._keys) == 0 or len(cells) == 0:
             return np.full(len(cells), -1, dtype=np.int64)
-        lo = u.min(axis=0) - 1
-        span = u.max(axis=0) - lo + 2
-        inside = ((cells >= lo) & (cells < lo + span)).all(axis=1)
-        key_u = (u[:, 0] - lo[0]) * span[1] + (u[:, 1] - lo[1])
-        rel = np.clip(cells - lo, 0, span - 1)
-        key = rel[:, 0] * span[1] + rel[:, 1]
-        pos = np.minimum(np.searchsorted(key_u, key), len(u) - 1)
-        return np.where(inside & (key_u[pos] == key), pos, -1)
+        rel = cells - self._lo
+        inside = ((rel >= 0) & (rel < self._span)).all(axis=1)
+        key = np.clip(rel[:, 0], 0, self._span[0] - 1) * self._span[1] + np.clip(rel[:, 1], 0, self._span[1] - 1)
+        pos = np.minimum(np.searchsorted(self._keys, key), len(self._keys) - 1)
+        return np.where(inside & (self._keys[pos] == key), pos, -1)
 
     def query(self, points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(index [E], query [E], distance [E])``: every indexed point within ``radius`` of one of

@@ -155,13 +155,15 @@ class ObstacleNodes:
         self.points = pooled_obstacle_points(grid, self.config.cell_size)
         grid.occupied_table()  # for the stop layer (core/stopping.py), made here with the pooling, not in a tick
         self.transform = transform
-        self._index: GridIndex | None = None  # the points in cells of side obstacle_distance, made once per grid (and distance)
+        self._cells: tuple[float, np.ndarray, np.ndarray] | None = None  # (od, origin, [M, 2] cell of each point), per od
 
-    def _grid_index(self) -> GridIndex:
-        size = max(float(self.config.obstacle_distance), 1e-6)
-        if self._index is None or self._index.size != size:
-            self._index = GridIndex(self.points, size)
-        return self._index
+    def _point_cells(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(origin [2], cells [M, 2])``: each point's cell of side ``od`` (made once per grid and od)."""
+        od = max(float(self.config.obstacle_distance), 1e-6)
+        if self._cells is None or self._cells[0] != od:
+            origin = self.points.min(axis=0) if len(self.points) else np.zeros(2)
+            self._cells = (od, origin, np.floor((self.points - origin) / od).astype(np.int64))
+        return self._cells[1], self._cells[2]
 
     def select(self, path_points: np.ndarray) -> np.ndarray:
         """``[M, 2]`` obstacle points within ``obstacle_distance`` of any of ``path_points`` ``[P, 2]``.
@@ -178,12 +180,31 @@ class ObstacleNodes:
         return self._select(pts)
 
     def _select(self, pts: np.ndarray) -> np.ndarray:
-        idx, _, dist = self._grid_index().query(pts, self.config.obstacle_distance)  # every (point, path point) pair that near
-        if len(idx) == 0:
+        od = max(float(self.config.obstacle_distance), 1e-6)
+        origin, cells = self._point_cells()
+        # Points whose cell is a path point's cell or one of its 8 neighbours (a raster of the map, made per call) ...
+        shape = cells.max(axis=0) + 3
+        pc = np.floor((pts - origin) / od).astype(np.int64) + 1
+        pc = pc[((pc >= 0) & (pc < shape)).all(axis=1)]
+        if len(pc) == 0:
             return np.zeros((0, 2))
-        first = np.lexsort((dist, idx))  # per point, its nearest path point first
+        marked = np.zeros(shape, dtype=bool)
+        marked[pc[:, 0], pc[:, 1]] = True
+        near = np.zeros_like(marked)
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                near[max(dx, 0) : shape[0] + min(dx, 0), max(dy, 0) : shape[1] + min(dy, 0)] |= \
+                    marked[max(-dx, 0) : shape[0] + min(-dx, 0), max(-dy, 0) : shape[1] + min(-dy, 0)]
+        maybe = np.flatnonzero(near[cells[:, 0] + 1, cells[:, 1] + 1])
+        if len(maybe) == 0:
+            return np.zeros((0, 2))
+        # ... then the exact nearest path point of each of them, within od.
+        _, iq, dist = GridIndex(pts, od).query(self.points[maybe], self.config.obstacle_distance)
+        if len(iq) == 0:
+            return np.zeros((0, 2))
+        first = np.lexsort((dist, iq))  # per point, its nearest path point first
         keep = np.ones(len(first), dtype=bool)
-        keep[1:] = idx[first][1:] != idx[first][:-1]
-        cand, dist = idx[first][keep], dist[first][keep]
+        keep[1:] = iq[first][1:] != iq[first][:-1]
+        cand, dist = maybe[iq[first][keep]], dist[first][keep]
         order = np.lexsort((self.points[cand, 1], self.points[cand, 0], dist))
         return self.points[cand[order[: self.config.max_obstacle_nodes]]]
