@@ -156,8 +156,9 @@ def evaluate_scene(
     max_windows: int | None,
     progress: bool,
     sim_cache: Path | None = None,
+    backend: str = "torch",
 ) -> tuple[SceneTally, dict[str, Any]]:
-    """Evaluate every model available for ``scene`` under every condition."""
+    """Evaluate every model available for ``scene`` under every condition (the network run by ``backend``)."""
     tally = SceneTally()
     recs, train_recs = scene_recordings(scene, data_root, sim_cache)
     train_ws = [w for r in train_recs for w in windows(r, "p")]
@@ -166,7 +167,7 @@ def evaluate_scene(
     for model in ("stgnit", "stgnit_wo_code", "stgnit_wo_clu"):
         path = model_path(weights, model, scene)
         if path.exists():
-            predictors[model] = TwoPassPredictor.load(path)
+            predictors[model] = TwoPassPredictor.load(path, backend=backend)
     figure_case: dict[str, Any] = {"score": -1}
     for cond in EVAL_CONDITIONS:
         ws = [w for r in recs for w in condition_windows(r, cond)]
@@ -206,7 +207,7 @@ def evaluate_scene(
 
 def run_evaluation(scenes: list[str], data_root: Path, weights: Path, out: Path, max_windows: int | None = None,
                    progress: bool = True, sim_cache: Path | None = None,
-                   log: Callable[[str], None] = print) -> tuple[dict[str, Any], str]:
+                   log: Callable[[str], None] = print, backend: str = "torch") -> tuple[dict[str, Any], str]:
     """Evaluate ``scenes`` with the checkpoints in ``weights``; write ``out/results.json``, ``out/results.md`` and one
     figure per scene (``out/<scene>.png``). Returns ``(results, markdown)``."""
     from stgnit_ros.learn.figures import plot_case
@@ -215,11 +216,11 @@ def run_evaluation(scenes: list[str], data_root: Path, weights: Path, out: Path,
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     tallies: dict[str, SceneTally] = {}
-    meta: dict[str, Any] = {"weights": str(weights), "data_root": str(data_root)}
+    meta: dict[str, Any] = {"weights": str(weights), "data_root": str(data_root), "backend": backend}
     for scene in scenes:
         if progress:
             log(f"scene {scene}")
-        tally, info = evaluate_scene(scene, data_root, weights, max_windows, progress, sim_cache)
+        tally, info = evaluate_scene(scene, data_root, weights, max_windows, progress, sim_cache, backend)
         tallies[scene] = tally
         meta[f"cvm3_angle_deg[{scene}]"] = f"{info['cvm3_angle_deg']:.0f} (fitted on the scene's training split)"
         if info["figure"]["score"] >= 0:

@@ -35,6 +35,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sim-cache", type=Path, default=Path("runs/sim_cache"), help="cache folder of simulated scenes")
     parser.add_argument("--max-windows", type=int, default=None, help="evaluate only the first N windows per scene and condition")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--backend", choices=["torch", "onnxruntime"], default="torch",
+                        help="the network's runtime (onnxruntime: the exported graphs beside each checkpoint)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     scenes = [SIM_SCENE] if args.dataset == "sim" else args.scenes
@@ -43,7 +45,7 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(args.threads)
     weights = args.weights or weights_dir()
     _, md = run_evaluation(scenes, args.data_root, weights, args.out, args.max_windows, not args.quiet, args.sim_cache,
-                           log=lambda text: print(text, flush=True))
+                           log=lambda text: print(text, flush=True), backend=args.backend)
     print(md)
 
 
