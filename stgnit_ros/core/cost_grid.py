@@ -6,10 +6,11 @@ its own radius too); a cell keeps the largest cost that reaches it. ``p_k`` is t
 fallback path), so a likely, near position costs most and an unlikely mode 4 s ahead little.
 
 The grid covers the predicted positions (their bounding box plus the radius, cells aligned to multiples of
-the resolution), at most ``size_m`` on a side around the box's centre; empty (one free cell) when nobody is
-predicted. Values are ``nav_msgs/OccupancyGrid`` values: 0 (free) .. ``max_value`` (at most 98: Nav2's
-StaticLayer reads 99 as inscribed and 100 as lethal; with ``trinary_costmap: false`` it scales the rest to
-``value / 100 * 254``).
+the resolution), at most ``size_m`` on a side: along an axis where they spread wider, around their median
+position (an outlier far away cannot move it off the crowd); one free cell when nobody is predicted.
+
+Values are ``nav_msgs/OccupancyGrid`` values: 0 (free) .. ``max_value`` (at most 98: Nav2's StaticLayer reads
+99 as inscribed and 100 as lethal; with ``trinary_costmap: false`` it scales the rest to ``value / 100 * 254``).
 """
 
 from __future__ import annotations
@@ -77,6 +78,8 @@ def cost_grid(xy: np.ndarray, cost: np.ndarray, radius: np.ndarray, resolution: 
     reach = float(radius.max()) + resolution
     lo, hi = xy.min(axis=0) - reach, xy.max(axis=0) + reach
     centre = (lo + hi) / 2
+    wide = hi - lo > size_m  # spread wider than the grid: around the median position instead (an outlier cannot empty it)
+    centre[wide] = np.median(xy[:, wide], axis=0)
     half = np.minimum((hi - lo) / 2, size_m / 2)
     origin = np.floor((centre - half) / resolution) * resolution
     shape = np.maximum(np.ceil((centre + half - origin) / resolution).astype(np.int64), 1)  # (W, H)
