@@ -27,6 +27,12 @@ pytestmark = pytest.mark.usefixtures("rclpy_context")
 SUCCESS = TransitionCallbackReturn.SUCCESS
 
 
+def copy_checkpoint(checkpoint: Path, to: Path) -> None:
+    """``checkpoint`` and the files beside it of the same stem (its ONNX export) as ``to`` (``<stem>.pt``)."""
+    for f in checkpoint.parent.glob(f"{checkpoint.stem}.*"):
+        shutil.copy(f, to.parent / (to.stem + f.name[len(checkpoint.stem):]))
+
+
 def unstarted(checkpoint: Path | str, **more) -> PredictorNode:
     return PredictorNode(parameter_overrides=model_override(Path(checkpoint), autostart=False, **more))
 
@@ -112,7 +118,7 @@ def test_a_successful_configure_after_a_failed_one(small_checkpoint: Path, tmp_p
     if failure == "missing_model":
         predictor = unstarted(model)
     else:
-        shutil.copy(small_checkpoint, model)
+        copy_checkpoint(small_checkpoint, model)
         predictor = unstarted(model, num_modes=5)  # within the declared range, more than the model's 3
     harness = Harness(predictor)
     try:
@@ -123,7 +129,7 @@ def test_a_successful_configure_after_a_failed_one(small_checkpoint: Path, tmp_p
         assert spin_until(harness.executor, lambda: any(d.status[0].level == DiagnosticStatus.ERROR and "configure failed" in
                                                         d.status[0].message for d in harness.diagnostics), 5.0)
         if failure == "missing_model":
-            shutil.copy(small_checkpoint, model)
+            copy_checkpoint(small_checkpoint, model)
         else:
             result = predictor.set_parameters([Parameter("num_modes", value=3)])[0]
             assert result.successful, result.reason
