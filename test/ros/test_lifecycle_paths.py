@@ -185,6 +185,7 @@ class GatedPrepare:
         callbacks.prepare_map = self
 
     def __call__(self, msg, receive_ns):
+        self.thread = threading.get_ident()
         self.started.set()
         self.gate.wait(10.0)
         try:
@@ -194,9 +195,10 @@ class GatedPrepare:
 
 
 def test_a_map_converting_at_deactivate_is_not_installed(small_checkpoint: Path) -> None:
-    """Catches a deactivate that lets the conversion in flight install its map afterwards (the worker's ``cancel``
-    not called, or not honoured): the node stays without a map while inactive, counts the dropped conversion, and
-    receives the latched map anew when activated again."""
+    """Catches a conversion on the executor's thread (the timer could not tick while it is held) and a deactivate that
+    lets the conversion in flight install its map afterwards (the worker's ``cancel`` not called, or not honoured):
+    the node stays without a map while inactive, counts the dropped conversion, and receives the latched map anew
+    when activated again."""
     harness = Harness(PredictorNode(parameter_overrides=model_override(small_checkpoint)))
     predictor = harness.predictor
     try:
@@ -204,6 +206,10 @@ def test_a_map_converting_at_deactivate_is_not_installed(small_checkpoint: Path)
         assert spin_until(harness.executor, lambda: harness.map_pub.get_subscription_count() == 1, 10.0)
         harness.map_pub.publish(wall_grid(harness.node.get_clock().now().nanoseconds))
         assert spin_until(harness.executor, gated.started.is_set, 10.0)
+        # off the timer's thread: the conversion runs elsewhere and the node ticks on while it cannot finish
+        assert gated.thread != threading.get_ident()
+        ticks = predictor.service.ticks
+        assert spin_until(harness.executor, lambda: predictor.service.ticks >= ticks + 2, 5.0) and not gated.done.is_set()
         assert predictor.trigger_deactivate() == SUCCESS
         worker = predictor.map_worker
         gated.gate.set()
