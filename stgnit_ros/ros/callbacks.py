@@ -50,6 +50,8 @@ class PredictorCallbacks:
         self.people: Any = None
         #: The typed output's message classes (``ros/typed_output.py``), or None and why not.
         self.people_types, self.people_problem = load_types()
+        #: Build these two at each tick (the node clears them while nobody subscribes: they cost milliseconds).
+        self.build_costmap = self.build_people = True
 
     def _guard(self, what: str, now_ns: int, fn: Any) -> Any:
         """Run ``fn``; an unexpected error is counted and logged, never raised into the executor."""
@@ -118,11 +120,10 @@ class PredictorCallbacks:
             result = self.service.tick(tick_ns)
             built = time.perf_counter()
             out = result, predicted_paths_message(result, self.lifetime_ns), predicted_points_message(result, self.service.config)
-            self.costmap = predicted_cost_message(result, self.service.config)
-            if self.people_types is not None:
-                self.people = predicted_people_message(result, self.people_types)
-            else:
+            self.costmap = predicted_cost_message(result, self.service.config) if self.build_costmap else None
+            if self.people_types is None:
                 self.service.skipped[UNAVAILABLE] += 1
+            self.people = predicted_people_message(result, self.people_types) if self.build_people and self.people_types else None
             self.tick_timings = {**self.service.tick_timings, "messages": time.perf_counter() - built}
             return out
 

@@ -517,14 +517,18 @@ class PredictorNode(LifecycleNode):
         with self._lock:
             if self.callbacks is None:
                 return
-            out = self.callbacks.on_tick(self._scheduled_tick_ns())
+            callbacks = self.callbacks
+            callbacks.build_costmap = self.costmap_pub is not None and self.costmap_pub.get_subscription_count() > 0
+            callbacks.build_people = self.people_pub is not None and self.people_pub.get_subscription_count() > 0
+            out = callbacks.on_tick(self._scheduled_tick_ns())
         if out is not None:
             _, paths, points = out
             self._publish(self.paths_pub, paths)
             self._publish(self.points_pub, points)
-            self._publish(self.costmap_pub, self.callbacks.costmap)
-            if self.callbacks.people is not None:
-                self._publish(self.people_pub, self.callbacks.people)
+            if callbacks.costmap is not None:
+                self._publish(self.costmap_pub, callbacks.costmap)
+            if callbacks.people is not None:
+                self._publish(self.people_pub, callbacks.people)
 
     def _publish_nobody(self) -> None:
         """Before the outputs go inactive: an empty cloud, a free cost grid and a DELETEALL of the markers, so a
