@@ -1,7 +1,10 @@
-"""Configuration: one dataclass per concern, the paper's values as defaults.
+"""Configuration: one dataclass per concern.
 
-The ROS parameters (``config/predictor.yaml``) and the training config files
-(``config/train.yaml``) map onto these one to one.
+Defaults are the paper's values where it gives them, and our additions off: they are not the shipped
+models' settings. The shipped models' recipes, every setting included, are ``config/train/*.yaml``
+(``learn/recipe.py``); each checkpoint stores its settings and its recipe. The node's parameters are
+``core/service_config.py`` (``config/predictor.yaml``); ``core/overrides.py`` names the few that set a
+checkpoint's setting.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ MIN_OBSERVED = 3
 
 @dataclass
 class ModelConfig:
-    """Sizes of the STGN-IT network (paper values)."""
+    """The STGN-IT network: the paper's sizes, our additions off (the shipped settings: ``config/train/default.yaml``)."""
 
     t_obs: int = T_OBS
     t_pred: int = T_PRED
@@ -129,6 +132,7 @@ class OrderingConfig:
     at its last observed step (dx, dy: displacement per step, metres) with
     ``eps = ad`` metres and ``min_samples = 1``: people within about 1 m who also
     move alike end up in one cluster, and so next to each other in the matrices.
+    Defaults: the paper's ``ad = fd = 1``; the shipped models use ``fd = 0`` (``config/train/default.yaml``).
     """
 
     enabled: bool = True
@@ -156,7 +160,10 @@ class ObstacleConfig:
 
 @dataclass
 class TrainConfig:
-    """Training recipe (paper: lr 0.001, batch 16, 200 epochs)."""
+    """Training settings: the paper's lr 0.001, batch 16 and 200 epochs, the rest neutral or off.
+
+    Not the shipped recipe: that is ``config/train/*.yaml`` (wall-clock budgets, stages, moving average, ...).
+    """
 
     lr: float = 1e-3
     lr_min_ratio: float = 0.05  # cosine decay to this share of lr over `epochs` (or over max_minutes)

@@ -149,8 +149,12 @@ def train(
     cache_dir: Path | None = None,
     init: Path | None = None,
     windows: tuple[list, list] | None = None,
+    recipe: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train one model; returns a summary (best validation loss, epochs, minutes, samples/s).
+
+    ``recipe``: the resolved training recipe this run is part of (``learn/recipe.py``), stored in every checkpoint
+    as ``meta["recipe"]``.
 
     ``windows``: ``(train, validation)`` windows to train on instead of those of ``dataset`` (tests, other data).
 
@@ -211,6 +215,7 @@ def train(
         "processes": par.world,
         "train": tcfg.__dict__,
         "init": init_record,
+        "recipe": recipe,
     }
     rng = np.random.default_rng(tcfg.seed + start_epoch)
     augment = tcfg.augment_rotate or tcfg.augment_flip or tcfg.augment_scale > 1

@@ -1,6 +1,7 @@
 """stgnit-train and stgnit-eval end to end on real data (small budgets)."""
 
 import json
+from pathlib import Path
 
 import torch
 
@@ -132,3 +133,28 @@ def test_weight_average_is_what_is_validated_kept_and_resumed(data_root, tmp_pat
     assert all(torch.allclose(resumed["ema_state_dict"][k], init[k], atol=1e-5) for k in init)  # not restarted from the raw weights
     assert any(not torch.equal(resumed["state_dict"][k], last["state_dict"][k]) for k in moved)
     torch.set_num_threads(1)
+
+
+def test_a_family_file_trains_its_stages_in_order_and_stores_the_recipe(data_root, tmp_path):
+    """A family file's stages run in order, each warm-started from the one before, and every checkpoint stores the
+    resolved recipe: catches a stage skipped, a stage not starting from the previous one's weights, a stage's own
+    settings (here ema_decay) not applied, or a checkpoint whose recorded runs differ from its stored recipe."""
+    from stgnit_ros.learn.recipe import history_mismatches
+
+    family = tmp_path / "tiny.yaml"
+    default = Path(__file__).resolve().parents[2] / "config" / "train" / "default.yaml"
+    family.write_text(f"extends: {default}\nfamily: tiny\nname: tiny_{{scene}}\nscenes: [hotel]\nstages:\n"
+                      "  - dataset: eth_ucy\n    train: {max_minutes: 5}\n"
+                      "  - dataset: eth_ucy\n    train: {max_minutes: 5, ema_decay: 0.9}\n")
+    out = tmp_path / "run"
+    train.main(["--config", str(family), "--test-scene", "hotel", "--out", str(out), "--data-root", str(data_root), "--quiet",
+                "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2", "--set", "train.threads=1"])
+    first = torch.load(out / "stage1" / "best.pt", weights_only=False)
+    last = torch.load(out / "best.pt", weights_only=False)
+    recipe = last["meta"]["recipe"]
+    assert recipe["name"] == "tiny_hotel" and recipe["stage"] == 2 and first["meta"]["recipe"]["stage"] == 1
+    assert recipe["train"]["max_steps_per_epoch"] == 2 and recipe["stages"][1]["train"] == {"max_minutes": 5, "ema_decay": 0.9}
+    assert last["meta"]["init"]["path"] == str(out / "stage1" / "best.pt")
+    assert last["meta"]["train"]["ema_decay"] == 0.9 and first["meta"]["train"]["ema_decay"] == 0.0
+    assert history_mismatches(recipe, last["meta"]) == []
+    assert "ema_state_dict" in torch.load(out / "last.pt", weights_only=False)

@@ -1,0 +1,119 @@
+"""One home for the training recipe: ``config/train/<family>.yaml`` is what the shipped models were trained with,
+and each shipped checkpoint stores it (``meta["recipe"]``), weights untouched."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from stgnit_ros.config import StgnitConfig
+from stgnit_ros.learn.recipe import (
+    RECIPE_DIR,
+    find_recipe,
+    history_mismatches,
+    load_config,
+    read_config_file,
+    resolve_recipe,
+    stage_settings,
+)
+from stgnit_ros.weights import weights_dir
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED = sorted(weights_dir().glob("*.pt"))
+DIGESTS = json.loads((REPO / "test" / "data" / "shipped_weights_sha256.json").read_text())
+
+
+def weights_sha256(state_dict: dict[str, torch.Tensor]) -> str:
+    """As ``scripts/store_recipes.py``: every tensor's name, dtype, shape and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(state_dict):
+        t = state_dict[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.numpy().tobytes())
+    return h.hexdigest()
+
+
+@pytest.fixture(scope="module", params=SHIPPED, ids=lambda p: p.stem)
+def shipped(request: pytest.FixtureRequest) -> tuple[Path, dict]:
+    return request.param, torch.load(request.param, map_location="cpu", weights_only=False)
+
+
+def test_every_family_is_shipped() -> None:
+    """Catches a family file (or a scene or variant of one) that names no shipped checkpoint, or a shipped checkpoint
+    no family file names."""
+    names = set()
+    for path in sorted(RECIPE_DIR.glob("*.yaml")):
+        data = read_config_file(path)
+        for scene in data["scenes"]:
+            for variant in data.get("variants") or [None]:
+                names.add(resolve_recipe(data, scene, variant)["name"])
+    assert names == {p.stem for p in SHIPPED}
+    assert {p.stem for p in RECIPE_DIR.glob("*.yaml")} == {"default", "loso", "ablations"}
+
+
+def test_the_stored_recipe_equals_its_yaml(shipped: tuple[Path, dict]) -> None:
+    """Catches a YAML edited away from the shipped model's recipe (or a checkpoint retrained without storing it)."""
+    path, ckpt = shipped
+    stored = dict(ckpt["meta"]["recipe"])
+    stage = stored.pop("stage")
+    recipe = find_recipe(path.stem)
+    assert stored == recipe
+    assert stage == len(recipe["stages"])
+
+
+def test_the_recipe_is_what_the_checkpoint_was_trained_with(shipped: tuple[Path, dict]) -> None:
+    """Catches a recipe that differs from the checkpoint's own record: its settings, and per warm-started run the
+    dataset, test scene, processes and every train setting (e.g. the leave-one-scene-out models' last stage with
+    sim_window_stride 18)."""
+    path, ckpt = shipped
+    recipe = ckpt["meta"]["recipe"]
+    assert StgnitConfig.from_dict(ckpt["config"], checkpoint=True) == stage_settings(recipe, 0)[0]
+    assert history_mismatches(recipe, ckpt["meta"]) == []
+
+
+def test_storing_the_recipe_left_the_weights_bit_identical(shipped: tuple[Path, dict]) -> None:
+    """Catches a weight changed by rewriting the checkpoint: the digest of every tensor as before the recipes were
+    stored (test/data/shipped_weights_sha256.json)."""
+    path, ckpt = shipped
+    assert weights_sha256(ckpt["state_dict"]) == DIGESTS[path.name]
+
+
+def test_the_exported_network_names_the_rewritten_checkpoint(shipped: tuple[Path, dict]) -> None:
+    """Catches an ``.onnx.json`` left naming the checkpoint's old bytes: the node's ONNX Runtime backend would refuse
+    the shipped model."""
+    path, _ = shipped
+    meta = json.loads(path.with_name(f"{path.stem}.onnx.json").read_text())
+    assert meta["checkpoint_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_resolving_a_family() -> None:
+    """Catches per-scene values, variants or overrides resolved wrongly, and an unknown scene or variant accepted."""
+    loso = read_config_file(RECIPE_DIR / "loso.yaml")
+    zara2 = resolve_recipe(loso, "zara2")
+    assert [st["train"].get("max_minutes") for st in zara2["stages"]] == [12, 23, 10, 10, 22]
+    assert zara2["stages"][-1]["train"]["sim_window_stride"] == 18 and zara2["train"]["sim_window_stride"] == 3
+    assert zara2["model"] == resolve_recipe(read_config_file(RECIPE_DIR / "default.yaml"))["model"]
+    quick = resolve_recipe(loso, "hotel", None, ["train.max_minutes=0.5", "model.num_modes=2"])
+    assert all("max_minutes" not in st["train"] for st in quick["stages"]) and quick["train"]["max_minutes"] == 0.5
+    assert quick["model"]["num_modes"] == 2
+    ablations = read_config_file(RECIPE_DIR / "ablations.yaml")
+    wo_clu = resolve_recipe(ablations, "univ", "wo_clu")
+    assert wo_clu["name"] == "stgnit_wo_clu_univ" and wo_clu["ordering"]["enabled"] is False
+    assert wo_clu["stages"] == resolve_recipe(loso, "univ")["stages"]
+    for bad in (lambda: resolve_recipe(loso, "all"), lambda: resolve_recipe(ablations, "hotel"),
+                lambda: resolve_recipe(ablations, "hotel", "wo_obs"), lambda: resolve_recipe(loso, "hotel", "wo_code")):
+        with pytest.raises(ValueError):
+            bad()
+
+
+def test_the_one_stage_config_is_the_default_models_last_stage() -> None:
+    """Catches config/train.yaml (one stage, for measurements) drifting from the default model's last stage."""
+    cfg, tcfg = load_config(REPO / "config" / "train.yaml", [])
+    default = resolve_recipe(read_config_file(RECIPE_DIR / "default.yaml"))
+    last_cfg, last_train, _ = stage_settings(default, len(default["stages"]) - 1)
+    assert cfg == last_cfg
+    assert {**tcfg.__dict__, "max_minutes": None} == {**last_train.__dict__, "max_minutes": None}
