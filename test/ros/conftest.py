@@ -59,9 +59,9 @@ def isolated_predictor_namespace(request: pytest.FixtureRequest, monkeypatch: py
     namespace = namespace_for(request.node.name)
     original = PredictorNode.__init__
 
-    def init(self: PredictorNode, **kwargs) -> None:
+    def init(self: PredictorNode, *args, **kwargs) -> None:
         kwargs.setdefault("namespace", namespace)
-        original(self, **kwargs)
+        original(self, *args, **kwargs)
 
     monkeypatch.setattr(PredictorNode, "__init__", init)
     return namespace
