@@ -3,7 +3,8 @@
 At most ``max_predicted_tracks`` tracks enter the model per tick (those meeting the condition first, most observed
 steps first, then the longest known); the rest get fallback paths (``over_max_predicted``), of which again at most
 ``max_predicted_tracks`` (``over_max_fallback``). Tracks farther than ``scene_split_m`` from every other are predicted
-as separate scenes (``core/scenes.py``), and tracks at different t0s never share a scene.
+as separate scenes (``core/scenes.py``), and tracks at different t0s never share a scene; :func:`predict_groups`
+predicts those scenes in one call.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from stgnit_ros.core.history import last_observed, observed_mask, prediction_condition
+from stgnit_ros.core.obstacles import ObstacleNodes
+from stgnit_ros.core.predictor import Prediction, TwoPassPredictor
 from stgnit_ros.core.scenes import spatial_groups
 
 
@@ -58,3 +61,30 @@ def fallback_tracks(history: np.ndarray, predicted: np.ndarray, last_stamp: np.n
     out = np.zeros(len(predicted), dtype=bool)
     out[keep] = True
     return out, len(cand) - cap
+
+
+def predict_groups(predictor: TwoPassPredictor, history: np.ndarray, model_in: np.ndarray, predict: np.ndarray,
+                   groups: np.ndarray, nodes: ObstacleNodes | None) -> Prediction:
+    """Predict the ``model_in [S']`` tracks of ``history [T, S, 2]`` (``predict [S']``: those meeting the condition),
+    each scene of ``groups [S']`` on its own, in one batched call; the result covers all ``S`` tracks (NaN and not
+    predicted outside ``model_in``). ``nodes``: the obstacle nodes (None: the first pass only)."""
+    s = history.shape[1]
+    kk, t_pred = predictor.num_modes, predictor.config.model.t_pred
+    paths = np.full((kk, t_pred, s, 2), np.nan)
+    probs = np.full((kk, s), np.nan)
+    predicted = np.zeros(s, dtype=bool)
+    predictor.timings = {}
+    scenes = [np.flatnonzero(groups == g) for g in range(int(groups.max()) + 1)] if len(groups) else []
+    scenes = [members for members in scenes if predict[members].any()]
+    if not scenes:
+        return Prediction(paths, predicted, np.zeros((0, 2)), None, probs)
+    use = nodes is not None
+    outs = predictor.predict_many([history[:, model_in[m]] for m in scenes], [nodes] * len(scenes),
+                                  [predict[m] for m in scenes], use_obstacles=use)
+    for members, out in zip(scenes, outs):
+        cols = model_in[members]
+        paths[:, :, cols] = out.paths
+        probs[:, cols] = out.probabilities
+        predicted[cols] = out.predicted
+    obstacles = np.concatenate([out.obstacles for out in outs]) if outs else np.zeros((0, 2))
+    return Prediction(paths, predicted, obstacles, None, probs)

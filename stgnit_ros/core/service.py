@@ -51,8 +51,8 @@ from stgnit_ros.core.inference import BackendUnavailable
 from stgnit_ros.core.maps import MapStore, PreparedMap
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.overrides import NODE_OVER_CHECKPOINT, describe, differences, effective_config
-from stgnit_ros.core.predictor import Prediction, TwoPassPredictor
-from stgnit_ros.core.selection import fallback_tracks, model_input, scene_groups
+from stgnit_ros.core.predictor import TwoPassPredictor
+from stgnit_ros.core.selection import fallback_tracks, model_input, predict_groups, scene_groups
 from stgnit_ros.core.service_config import ServiceConfig, step_ns
 from stgnit_ros.core.tick_result import TickResult
 from stgnit_ros.core.track_store import TrackStore
@@ -318,7 +318,7 @@ class PredictionService:
         model_in, predict = self._model_input(history, buf.first_stamp[slots], now_ns)
         groups = scene_groups(history[:, model_in], shift[model_in], cfg.scene_split_m)
         buffers_s = time.perf_counter() - start
-        pred = self._predict_groups(history, model_in, predict, groups, nodes)
+        pred = predict_groups(self.predictor, history, model_in, predict, groups, nodes)
         pred.paths = align_paths(pred.paths, shift)
         self.tick_timings = {"buffers": buffers_s, **self.predictor.timings}
         k = cfg.num_modes
@@ -381,31 +381,6 @@ class PredictionService:
         self.reject("over_max_fallback", left_out, f"more than max_predicted_tracks = {cap} tracks need a fallback "
                     "path: those seen least are left out", now_ns)
         return fb
-
-    def _predict_groups(self, history: np.ndarray, model_in: np.ndarray, predict: np.ndarray, groups: np.ndarray,
-                        nodes: ObstacleNodes | None) -> Prediction:
-        """Predict the ``model_in`` tracks of ``history [T, S, 2]``, each spatial group as its own scene; the
-        result covers all ``S`` tracks (NaN and not predicted outside ``model_in``)."""
-        s = history.shape[1]
-        kk, t_pred = self.predictor.num_modes, self.predictor.config.model.t_pred
-        paths = np.full((kk, t_pred, s, 2), np.nan)
-        probs = np.full((kk, s), np.nan)
-        predicted = np.zeros(s, dtype=bool)
-        self.predictor.timings = {}
-        scenes = [np.flatnonzero(groups == g) for g in range(int(groups.max()) + 1)] if len(groups) else []
-        scenes = [members for members in scenes if predict[members].any()]
-        if not scenes:
-            return Prediction(paths, predicted, np.zeros((0, 2)), None, probs)
-        use = nodes is not None
-        outs = self.predictor.predict_many([history[:, model_in[m]] for m in scenes], [nodes] * len(scenes),
-                                           [predict[m] for m in scenes], use_obstacles=use)
-        for members, out in zip(scenes, outs):
-            cols = model_in[members]
-            paths[:, :, cols] = out.paths
-            probs[:, cols] = out.probabilities
-            predicted[cols] = out.predicted
-        obstacles = np.concatenate([out.obstacles for out in outs]) if outs else np.zeros((0, 2))
-        return Prediction(paths, predicted, obstacles, None, probs)
 
     def _check_duplicate_ids(self, ids: np.ndarray, now_ns: int) -> None:
         _, counts = np.unique(ids, return_counts=True)
