@@ -10,6 +10,8 @@ replace the section's for that stage; an entry given per scene (``{hotel: 16, un
 :func:`resolve_recipe` turns a family file, a test scene and a variant into the recipe of one model (a plain
 dict); :func:`run_recipe` trains it, and every checkpoint it writes stores that dict as ``meta["recipe"]`` (with
 ``stage``: the stages done). A plain config (no ``stages``) is a recipe of one stage (:func:`single_stage_recipe`).
+A setting a family file leaves out takes its dataclass default (off), and so does one added after a checkpoint
+stored its recipe (:func:`normalize_recipe`).
 """
 
 from __future__ import annotations
@@ -128,6 +130,15 @@ def resolve_recipe(data: dict[str, Any], scene: str | None = None, variant: str 
     name = str(data.get("name", "stgnit_{scene}")).format(scene=scene, variant=variant)
     return {"family": data.get("family", "config"), "name": name, "test_scene": scene, "variant": variant, **full,
             "stages": stages}
+
+
+def normalize_recipe(recipe: dict[str, Any]) -> dict[str, Any]:
+    """``recipe`` (e.g. one stored in a checkpoint) with its sections as the current dataclasses read them: settings
+    added since it was written get their defaults (off), renamed keys their new names; stages as they are."""
+    out = copy.deepcopy(recipe)
+    full = StgnitConfig.from_dict({s: recipe.get(s, {}) for s in ("model", "ordering", "obstacles")}).to_dict()
+    out.update(full, train=build_dataclass(TrainConfig, dict(recipe.get("train", {}))).__dict__.copy())
+    return out
 
 
 def single_stage_recipe(path: Path | None, overrides: list[str], dataset: str, test_scene: str) -> dict[str, Any]:

@@ -16,6 +16,7 @@ from stgnit_ros.learn.recipe import (
     find_recipe,
     history_mismatches,
     load_config,
+    normalize_recipe,
     read_config_file,
     resolve_recipe,
     stage_settings,
@@ -58,11 +59,12 @@ def test_every_family_is_shipped() -> None:
 def test_the_stored_recipe_equals_its_yaml(shipped: tuple[Path, dict]) -> None:
     """Catches a YAML edited away from the shipped model's recipe (or a checkpoint retrained without storing it)."""
     path, ckpt = shipped
-    stored = dict(ckpt["meta"]["recipe"])
+    stored = normalize_recipe(ckpt["meta"]["recipe"])  # settings added since: their defaults
     stage = stored.pop("stage")
     recipe = find_recipe(path.stem)
     assert stored == recipe
     assert stage == len(recipe["stages"])
+    assert ckpt["meta"]["recipe"]["stages"] == recipe["stages"]
 
 
 def test_the_recipe_is_what_the_checkpoint_was_trained_with(shipped: tuple[Path, dict]) -> None:
@@ -70,7 +72,7 @@ def test_the_recipe_is_what_the_checkpoint_was_trained_with(shipped: tuple[Path,
     dataset, test scene, processes and every train setting (e.g. the leave-one-scene-out models' last stage with
     sim_window_stride 18)."""
     path, ckpt = shipped
-    recipe = ckpt["meta"]["recipe"]
+    recipe = normalize_recipe(ckpt["meta"]["recipe"])
     assert StgnitConfig.from_dict(ckpt["config"], checkpoint=True) == stage_settings(recipe, 0)[0]
     assert history_mismatches(recipe, ckpt["meta"]) == []
 
@@ -88,6 +90,16 @@ def test_the_exported_network_names_the_rewritten_checkpoint(shipped: tuple[Path
     path, _ = shipped
     meta = json.loads(path.with_name(f"{path.stem}.onnx.json").read_text())
     assert meta["checkpoint_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_a_setting_added_later_does_not_break_a_stored_recipe() -> None:
+    """Catches a stored recipe that no longer compares once a new option (default off) exists: normalising fills it
+    in, while a changed value still differs."""
+    recipe = find_recipe("stgnit_hotel")
+    old = {**recipe, "model": {k: v for k, v in recipe["model"].items() if k != "winner"},
+           "train": {k: v for k, v in recipe["train"].items() if k != "augment_jitter"}}
+    assert normalize_recipe(old) == recipe
+    assert normalize_recipe({**old, "train": {**old["train"], "lr": 0.01}}) != recipe
 
 
 def test_resolving_a_family() -> None:
