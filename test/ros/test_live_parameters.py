@@ -37,6 +37,7 @@ PERIOD = 400_000_000
 #: Seconds of input before the change (8 steps of history filled) and after it.
 BEFORE_S, AFTER_S = 4.0, 2.4
 WALL_X = 3.0
+CHANGE_NS = START + round(BEFORE_S * 1e9)
 
 
 @dataclass
@@ -134,6 +135,7 @@ class Run:
     def __init__(self, checkpoint: Path, start: dict[str, Any]) -> None:
         self.node = PredictorNode(parameter_overrides=model_override(checkpoint, **start))
         assert self.node.lifecycle_state == "active"
+        self._service = self.node.service
         self.before: list[tuple] = []
         self.outputs: list[tuple] = []
         #: ``predicted_costmap`` of each tick in ``outputs``.
@@ -141,7 +143,11 @@ class Run:
 
     @property
     def service(self):
-        return self.node.service
+        """The node's prediction service (kept after :meth:`close`, with its counters and map)."""
+        return self._service
+
+    def close(self) -> None:
+        self.node.destroy_node()
 
     def feed(self, events: list[tuple[int, str, Any]], into: list) -> None:
         cb = self.node.callbacks
@@ -414,23 +420,40 @@ def test_a_live_change_has_the_effect_it_names(tiny_checkpoint: Path, name: str)
     row's effect and the control's must not."""
     row = TABLE[name]
     events = inputs(row.scene)
-    change_ns = START + round(BEFORE_S * 1e9)
     start = {**BASE, **row.start}
-    control, tuned = Run(tiny_checkpoint, start), Run(tiny_checkpoint, start)
+    control = control_run(tiny_checkpoint, row.scene, start, events)
+    tuned = Run(tiny_checkpoint, start)
     try:
-        for run in (control, tuned):
-            run.node.callbacks.on_map(wall_message(row.scene.wall_value), START)
-            run.feed([e for e in events if e[0] < change_ns], run.before)
+        tuned.node.callbacks.on_map(wall_message(row.scene.wall_value), START)
+        tuned.feed([e for e in events if e[0] < CHANGE_NS], tuned.before)
         assert len(control.before) >= 10 and all(same_output(a, b) for a, b in zip(control.before, tuned.before))
         assert control.before[-1][0].ids.size > 0  # predicting before the change
         result = tuned.node.set_parameters([Parameter(name, value=row.value)])[0]
         assert result.successful, result.reason
         got = tuned.node.get_parameter(name).value
         assert (list(got) if isinstance(row.value, list) else got) == row.value
-        for run in (control, tuned):
-            run.feed([e for e in events if e[0] >= change_ns], run.outputs)
-        assert len(tuned.outputs) >= 5
+        tuned.feed([e for e in events if e[0] >= CHANGE_NS], tuned.outputs)
+        assert len(tuned.outputs) == len(control.outputs) >= 5
         row.effect(control, tuned)
     finally:
-        control.node.destroy_node()
-        tuned.node.destroy_node()
+        tuned.close()
+
+
+#: Control runs already made, by scene and settings (rows with the same ones share one; their nodes are gone, their
+#: services and outputs kept).
+_CONTROLS: dict[str, Run] = {}
+
+
+def control_run(checkpoint: Path, scene: Scene, start: dict[str, Any], events: list[tuple[int, str, Any]]) -> Run:
+    """The control of a row: a node with ``start`` fed the whole scene, nothing changed (one per scene and settings)."""
+    key = repr((checkpoint, scene, sorted(start.items())))
+    if key not in _CONTROLS:
+        run = Run(checkpoint, start)
+        try:
+            run.node.callbacks.on_map(wall_message(scene.wall_value), START)
+            run.feed([e for e in events if e[0] < CHANGE_NS], run.before)
+            run.feed([e for e in events if e[0] >= CHANGE_NS], run.outputs)
+        finally:
+            run.close()
+        _CONTROLS[key] = run
+    return _CONTROLS[key]
