@@ -73,3 +73,24 @@ def test_published_tracks_withdraws_only_tracks_gone_from_the_output() -> None:
     out2, w_out, w_ns, w_src = pub.update(np.array([0, 1]), ns[:2], np.array([1, 1]), np.array([0, 5]), 2 * S)
     assert out2[0] == out[0] and out2[1] not in out.tolist()  # rear 1 restarted: a new id
     assert w_out.tolist() == [out[2]] and w_ns.tolist() == ["front"] and w_src.tolist() == [2]
+
+
+def test_source_namespaces_are_those_that_send_again_and_the_flags_follow_the_list() -> None:
+    """Catches: a one-message namespace counted as a tracker, a source forgotten while it sends, flags cached past a
+    change (a new source, a replaced or grown list)."""
+    from stgnit_ros.core.sources import SourceNamespaces
+
+    src = SourceNamespaces(limit=4)
+    names = ["people", "junk1"]
+    src.saw(["people", "junk1"], 1 * S)
+    assert src.sources(names).tolist() == [False, False]
+    src.saw(["people"], 2 * S)
+    assert src.sources(names).tolist() == [True, False] and src.is_source("people")
+    names.append("junk2")
+    src.saw(["junk2"], 3 * S)
+    assert src.sources(names).tolist() == [True, False, False]  # the grown list
+    for k in range(3, 7):  # four made-up namespaces: the limit forgets the longest unseen, people keeps sending
+        src.saw([f"junk{k}", "people"], (k + 1) * S)
+    assert src.is_source("people") and not src.is_source("junk1")
+    replaced = ["junk6", "people"]
+    assert src.sources(replaced).tolist() == [False, True]
