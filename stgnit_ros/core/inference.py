@@ -36,6 +36,11 @@ ENCODINGS = ("nodes", "hidden", "edges")
 NEIGHBOUR_FIELDS = ("edge_slot", "sender", "slot_mask")
 ROWS = "rows"
 OUTPUTS = {"nodes": ("nodes", "hidden"), "edges": ("edges",), "decode": ("paths", "logits")}
+#: Edges per ONNX Runtime call of the edge stage: each edge is encoded on its own, so chunks give the same values
+#: and bound the GRU's intermediates (about 10 MB per chunk) whatever the crowd.
+EDGE_CHUNK = 1024
+#: Allocations of at least this many bytes are memory-mapped (and so returned to the system when freed).
+MMAP_THRESHOLD = 1024 * 1024
 
 
 class BackendUnavailable(RuntimeError):
@@ -132,9 +137,14 @@ class OnnxNetwork:
         opts.inter_op_num_threads = 1
         opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        # No arena: a tick's intermediates (tens of MB at 200 tracks) go back to the system after each run instead of
+        # staying reserved at their peak (the node's resident memory; docs/speed.md).
+        opts.enable_cpu_mem_arena = False
+        opts.enable_mem_pattern = False
         if threads <= 1:  # no spinning pool thread beside the caller (the node shares its cores)
             opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self.sessions = {s: ort.InferenceSession(str(files[s]), opts, providers=["CPUExecutionProvider"]) for s in STAGES}
+        return_freed_memory()
         self.inputs = {s: [i.name for i in sess.get_inputs()] for s, sess in self.sessions.items()}
 
     def _run(self, stage: str, values: dict[str, np.ndarray]) -> list[np.ndarray]:
@@ -146,7 +156,10 @@ class OnnxNetwork:
         return x, h
 
     def encode_edges(self, batch: GraphBatch, pairs: np.ndarray) -> np.ndarray:
-        return self._run("edges", {**batch.inputs(), PAIRS: np.ascontiguousarray(pairs, dtype=np.int64)})[0]
+        inputs = batch.inputs()
+        pairs = np.ascontiguousarray(pairs, dtype=np.int64)
+        parts = [self._run("edges", {**inputs, PAIRS: pairs[lo : lo + EDGE_CHUNK]})[0] for lo in range(0, len(pairs), EDGE_CHUNK)]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def decode(
         self, batch: GraphBatch, nodes: np.ndarray, hidden: np.ndarray, edges: np.ndarray, neighbours: Neighbours, rows: np.ndarray
@@ -154,6 +167,22 @@ class OnnxNetwork:
         values = {**batch.inputs(), "nodes": nodes, "hidden": hidden, "edges": edges, **decode_feeds(neighbours, rows)}
         paths, logits = self._run("decode", values)
         return paths, logits
+
+
+def return_freed_memory() -> bool:
+    """Have glibc memory-map allocations of ``MMAP_THRESHOLD`` bytes and more, so that a tick's freed buffers go back
+    to the system (its default threshold grows with the buffers freed, and the heap then keeps tens of MB at 200
+    tracks: peak RSS of the node 163 instead of 147 MB there, measured). The price: those buffers are mapped and
+    zeroed afresh each tick (about a quarter more CPU per tick at 200 tracks; docs/speed.md). Process-wide; the
+    runtime path's (the node, the replay) only caller is :class:`OnnxNetwork`. False where there is no glibc."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.mallopt(-3, MMAP_THRESHOLD))  # M_MMAP_THRESHOLD
+    except (OSError, AttributeError):
+        return False
 
 
 def backend_available(backend: str) -> bool:

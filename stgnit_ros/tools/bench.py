@@ -97,6 +97,19 @@ def main(argv: list[str] | None = None) -> int:
         a = p.parse_args(argv[1:])
         return run_radius(a.data_root, a.scene, a.max_windows, a.conditions, a.radii, a.weights, a.model_path, a.threads,
                           a.min_tracks, a.latency_n, a.latency_ticks, a.density, a.out)
+    if argv and argv[0] == "rss":
+        from stgnit_ros.bench.memory import run_rss
+
+        p = argparse.ArgumentParser(prog="stgnit-bench rss", description="peak RSS of the node with n tracks and a map")
+        p.add_argument("--n", type=int, default=200)
+        p.add_argument("--no-map", action="store_true")
+        p.add_argument("--ticks", type=int, default=60)
+        p.add_argument("--backend", choices=["onnxruntime", "torch"], default="onnxruntime")
+        p.add_argument("--threads", type=int, default=1)
+        p.add_argument("--out", type=Path, help="write the figures as JSON")
+        a = p.parse_args(argv[1:])
+        run_rss(a.n, not a.no_map, a.ticks, a.backend, a.threads, a.out)
+        return 0
     if argv and argv[0] == "flood":
         from stgnit_ros.bench.flood import run_flood
 
