@@ -141,8 +141,8 @@ class OnnxNetwork:
         # staying reserved at their peak (the node's resident memory; docs/speed.md).
         opts.enable_cpu_mem_arena = False
         opts.enable_mem_pattern = False
-        if threads <= 1:  # no spinning pool thread beside the caller (the node shares its cores)
-            opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        # Pool threads sleep between ops instead of spinning: the node shares its cores with the rest of the stack.
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self.sessions = {s: ort.InferenceSession(str(files[s]), opts, providers=["CPUExecutionProvider"]) for s in STAGES}
         return_freed_memory()
         self.inputs = {s: [i.name for i in sess.get_inputs()] for s, sess in self.sessions.items()}
