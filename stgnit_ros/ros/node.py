@@ -312,6 +312,9 @@ class PredictorNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def _free(self) -> None:
+        if self.timer is not None:  # still active (shutdown or destroy from active): leave no prediction behind
+            self._stop_activity()
+            self._publish_nobody()
         self._stop_activity()
         if self.map_worker is not None:
             self.map_worker.stop()
