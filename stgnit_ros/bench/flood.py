@@ -6,7 +6,9 @@ Flood (junk traffic must not evict real people nor unbound the tick)::
 
 six walkers from a 2.5 Hz tracker (namespace ``people``) and a second source of
 ``--junk`` markers per message at ``--junk-hz`` with fresh ids (namespace
-``junk``, random positions around the walkers), both as MarkerArrays through
+``junk``, random positions around the walkers; ``--fresh-namespaces``: each
+message in a namespace never seen before, ids from 0, so they overlap the
+walkers'), both as MarkerArrays through
 the node's callbacks; per (max_tracks, max_predicted_tracks): tick p50 / p99,
 deadline misses (ticks longer than a period), the junk message's ingest p50,
 the share of outputs with all six walkers predicted once their history filled,
@@ -29,7 +31,7 @@ from stgnit_ros.core.service import PredictionService, ServiceConfig
 
 
 def flood_row(model_path: Path, max_tracks: int, cap: int, junk: int, junk_hz: float, seconds: float, threads: int,
-              seed: int = 0) -> dict[str, Any]:
+              seed: int = 0, fresh_namespaces: bool = False) -> dict[str, Any]:
     """One flood configuration (see the module docstring)."""
     from stgnit_ros.ros.callbacks import PredictorCallbacks
     from stgnit_ros.ros.messages import track_markers_message
@@ -46,13 +48,17 @@ def flood_row(model_path: Path, max_tracks: int, cap: int, junk: int, junk_hz: f
     events += [(t0 + k * period, "walkers") for k in range(int(seconds * 1e9 / period))]
     events += [(t0 + k * period + delay, "tick") for k in range(int(seconds * 1e9 / period))]
     next_id = 100_000
+    messages = 0
     ticks, ingest, full = [], [], []
     first_full = None
     for t, kind in sorted(events, key=lambda e: (e[0], e[1] != "tick")):
         if kind == "junk":
             pos = rng.uniform(-30.0, 30.0, (junk, 2))
-            for m, (x, y) in zip(junk_msg.markers, pos.tolist()):
-                m.id, m.pose.position.x, m.pose.position.y = next_id, x, y
+            messages += 1
+            for k, (m, (x, y)) in enumerate(zip(junk_msg.markers, pos.tolist())):
+                m.id, m.pose.position.x, m.pose.position.y = (k if fresh_namespaces else next_id), x, y
+                if fresh_namespaces:
+                    m.ns = f"junk{messages}"
                 next_id += 1
                 m.header.stamp.sec, m.header.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
             start = time.perf_counter()
@@ -75,6 +81,7 @@ def flood_row(model_path: Path, max_tracks: int, cap: int, junk: int, junk_hz: f
     after = full[first_full:] if first_full is not None else []
     return {
         "max_tracks": max_tracks, "max_predicted_tracks": cap, "junk_per_message": junk, "junk_hz": junk_hz, "seconds": seconds,
+        "fresh_namespaces": fresh_namespaces,
         "tick_p50_ms": float(np.percentile(lat, 50)), "tick_p99_ms": float(np.percentile(lat, 99)),
         "ticks_over_period": int((lat > period / 1e6).sum()), "ticks": len(lat),
         "junk_ingest_p50_ms": float(np.percentile(ingest, 50)),
@@ -86,7 +93,7 @@ def flood_row(model_path: Path, max_tracks: int, cap: int, junk: int, junk_hz: f
 
 def run_flood(seconds: float = 20.0, junk: int = 2000, junk_hz: float = 30.0, caps: tuple[int, ...] = (100, 200, 400),
               max_tracks: tuple[int, ...] = (500, 5000), threads: int = 1, model_path: Path | None = None,
-              out: Path | None = None) -> list[dict[str, Any]]:
+              out: Path | None = None, fresh_namespaces: bool = False) -> list[dict[str, Any]]:
     """One :func:`flood_row` per (``max_tracks``, ``caps``) value, printed as a Markdown table; ``out``: the rows as JSON."""
     notes: list[str] = []
     model_path = resolve_model(model_path, notes)
@@ -96,7 +103,7 @@ def run_flood(seconds: float = 20.0, junk: int = 2000, junk_hz: float = 30.0, ca
     print("|---|---|---|---|---|---|---|")
     for held in max_tracks:
         for cap in caps:
-            r = flood_row(model_path, held, cap, junk, junk_hz, seconds, threads)
+            r = flood_row(model_path, held, cap, junk, junk_hz, seconds, threads, fresh_namespaces=fresh_namespaces)
             rows.append(r)
             counters = ", ".join(f"{k} {v}" for k, v in sorted(r["dropped"].items()))
             print(f"| {held} | {cap} | {r['tick_p50_ms']:.1f} / {r['tick_p99_ms']:.1f} | {r['ticks_over_period']} of {r['ticks']} "

@@ -122,8 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--threads", type=int, default=1)
         p.add_argument("--model-path", type=Path, help="checkpoint (default: the node's default model)")
         p.add_argument("--out", type=Path, help="write the rows as JSON")
+        p.add_argument("--fresh-namespaces", action="store_true", help="each junk message in a new namespace, ids from 0")
         a = p.parse_args(argv[1:])
-        run_flood(a.seconds, a.junk, a.junk_hz, a.caps, a.max_tracks, a.threads, a.model_path, a.out)
+        run_flood(a.seconds, a.junk, a.junk_hz, a.caps, a.max_tracks, a.threads, a.model_path, a.out, a.fresh_namespaces)
         return 0
     p = argparse.ArgumentParser(prog="stgnit-bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ticks", type=int, default=200, help="timed ticks per row (after warm-up)")
