@@ -43,11 +43,14 @@ def two_trackers(t_ns: int, s: float | None = None) -> MarkerArray:
     return MarkerArray(markers=[*front.markers, *rear.markers])
 
 
-def everyone(cloud: PointCloud2, markers: MarkerArray) -> bool:
-    """All six people in the cloud (six output ids) and in the markers (three per namespace in mode 0)."""
-    pts = cloud_points(cloud)
-    drawn = {(ns, i) for ns, i, k in path_markers_by_source(markers) if k == 0}
-    return len(set(pts["track_id"].tolist())) == 6 and drawn == {(ns, i) for ns in ("front", "rear") for i in (1, 2, 3)}
+SIX = {(ns, i) for ns in ("front", "rear") for i in (1, 2, 3)}
+
+
+def drawn(markers: MarkerArray) -> set[tuple[str, int]]:
+    """The (source namespace, id) of every person with a path in ``markers`` (mode 0 or fallback)."""
+    out = {(ns, i) for ns, i, k in path_markers_by_source(markers) if k == 0}
+    return out | {(m.ns[len("stgnit/"):-len("/fallback")], m.id) for m in markers.markers
+                  if m.action == Marker.ADD and m.ns.startswith("stgnit/") and m.ns.endswith("/fallback")}
 
 
 def test_two_trackers_with_overlapping_ids_reach_every_output_over_dds(tiny_checkpoint: Path) -> None:
@@ -77,10 +80,11 @@ def test_two_trackers_with_overlapping_ids_reach_every_output_over_dds(tiny_chec
         first = next(i for i, c in enumerate(clouds) if len(set(cloud_points(c)["track_id"].tolist())) == 6)
         n_ticks = len(clouds)
         assert spin_until(executor, lambda: len(clouds) >= n_ticks + 8, 10.0, publish)
-        pairs = list(zip(clouds[first:], paths[first:]))  # published together, in tick order, on reliable topics
         held = [c for c in clouds[first:] if len(set(cloud_points(c)["track_id"].tolist())) == 6]
         assert len(held) == len(clouds[first:]), [len(set(cloud_points(c)["track_id"].tolist())) for c in clouds[first:]]
-        assert any(everyone(c, m) for c, m in pairs)
+        full = next(i for i, m in enumerate(paths) if drawn(m) == SIX)
+        assert all(drawn(m) == SIX for m in paths[full:]), [sorted(drawn(m)) for m in paths[full:]]  # every one after
+        assert len(paths) - full >= 8
         ids_per_cloud = {tuple(sorted(set(cloud_points(c)["track_id"].tolist()))) for c in held}
         assert len(ids_per_cloud) == 1  # the same six output ids in every cloud: stable for the tracks' lifetime
         assert predictor.service.dropped.get("duplicate_output_id", 0) == 0
