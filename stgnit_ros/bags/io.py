@@ -361,6 +361,8 @@ class _Read:
     topics: dict[str, str] = field(default_factory=dict)
     undecodable: dict[str, int] = field(default_factory=dict)
     truncated: str = ""
+    #: Whole messages found on any topic (read or not).
+    found: int = 0
 
 
 def _read_rosbag2(path: Path, wanted: set[str] | None) -> _Read:
@@ -389,6 +391,7 @@ def _read_mcap_stream(files: list[Path], wanted: set[str] | None) -> _Read:
     for file in files:
         found = read_mcap_stream(file)
         out.topics.update(found.topics)
+        out.found += len(found.messages)
         decoders: dict[str, Any] = {}
         for m in found.messages:
             if wanted is not None and m.topic not in wanted:
@@ -465,7 +468,7 @@ def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> Bag:
         raise
     except Exception as exc:  # noqa: BLE001 - any reader failure is one line, not a traceback
         raise BagError(f"{path}: {_one_line(exc)}") from None
-    if read.truncated and not read.messages:
+    if read.truncated and not read.messages and not read.found:
         raise BagError(f"{path}: nothing readable: {read.truncated}")
     read.messages.sort(key=lambda m: m.log_time_ns)  # stable: write order among equal times
     custom: dict[str, str] = {}
