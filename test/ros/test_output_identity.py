@@ -106,10 +106,21 @@ def test_each_output_names_its_source_and_the_cloud_ids_are_unique(tiny_checkpoi
     cloud ids mapping one to one to the six (namespace, id) keys, nothing counted as a duplicate."""
     service, cb = make_service(tiny_checkpoint)
     out = None
+    ids_of: dict[tuple[str, int], set[int]] = {}
+    kinds: dict[tuple[str, int], set[str]] = {}
     for k in range(10):
         t = START + k * PERIOD
         cb.on_tracks(two_trackers(t), t)
         out = cb.on_tick(t + DELAY)
+        r = out[0]
+        for key, out_id in zip(r.keys, r.output_ids.tolist()):
+            ids_of.setdefault(key, set()).add(out_id)
+            kinds.setdefault(key, set()).add("model")
+        for key, out_id in zip(zip(r.fallback_namespaces.tolist(), r.fallback_ids.tolist()), r.fallback_output_ids.tolist()):
+            ids_of.setdefault(key, set()).add(out_id)
+            kinds.setdefault(key, set()).add("fallback")
+    assert all(len(v) == 1 for v in ids_of.values()), ids_of  # one output id per track, fallback first or model
+    assert all(v == {"model", "fallback"} for v in kinds.values())  # each went from a fallback to the model
     result, markers, cloud = out
     assert sorted(result.keys) == [(ns, i) for ns in ("front", "rear") for i in (1, 2, 3)]
     assert len(set(result.output_ids.tolist())) == 6
