@@ -118,10 +118,10 @@ def test_bursts_inside_one_step(tiny_checkpoint: Path) -> None:
     node.tick(node.next_tick)
     step_end = node.next_tick - 100_000_000  # the step the next tick predicts from ends here
     stamps = step_end - 390_000_000 + np.arange(10) * 30_000_000  # 10 messages inside (step_end - 0.4 s, step_end]
-    for s in stamps:  # in order: all kept, the latest counts
+    for s in stamps:  # in order: all kept; the step's end position is extrapolated from the latest two
         node.publish(int(s), int(s) + 5_000_000)
     result = node.tick(node.next_tick)
-    np.testing.assert_allclose(result.history[-1], positions(int(stamps[-1])))
+    np.testing.assert_allclose(result.history[-1], positions(step_end))  # history_sampling interpolate (the default)
     assert not node.log.warnings() and node.predicted() == 4
     # The next step's burst delivered at once and in reverse: the first (latest) is kept, the other 9 are late.
     step_end = node.next_tick - 100_000_000
@@ -129,7 +129,7 @@ def test_bursts_inside_one_step(tiny_checkpoint: Path) -> None:
     for s in stamps[::-1]:
         node.publish(int(s), int(stamps[-1]) + 5_000_000)
     result = node.tick(node.next_tick)
-    np.testing.assert_allclose(result.history[-1], positions(int(stamps[-1])))
+    np.testing.assert_allclose(result.history[-1], positions(step_end))  # from the kept one and the step before's
     assert node.cb.service.dropped["stamp_out_of_order"] == 9 * len(IDS)
     (warning,) = node.log.warnings()  # one warning for the 36 late detections
     assert "stamp_out_of_order" in warning
