@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from stgnit_ros.config import T_OBS
+from stgnit_ros.config import T_OBS, T_PRED
 from stgnit_ros.core.alignment import TickClock, align_paths
 from stgnit_ros.core.fallback import STATIONARY, fallback_paths
 from stgnit_ros.core.frames import to_global_frame
@@ -50,6 +50,7 @@ from stgnit_ros.core.history import complete_condition, observed_mask
 from stgnit_ros.core.inference import BackendUnavailable
 from stgnit_ros.core.maps import MapStore, PreparedMap
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
+from stgnit_ros.core.output_ids import PublishedTracks
 from stgnit_ros.core.overrides import NODE_OVER_CHECKPOINT, describe, differences, effective_config
 from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.core.selection import fallback_tracks, model_input, predict_groups, scene_groups
@@ -108,7 +109,8 @@ class PredictionService:
         self.last_result: TickResult | None = None
         #: Seconds per stage of the last tick: ``buffers`` and the predictor's stages (see ``TwoPassPredictor.timings``).
         self.tick_timings: dict[str, float] = {}
-        self._published_ids = np.zeros(0, dtype=np.int64)
+        #: Output ids of the published tracks (``core/output_ids.py``), held back the horizon plus the markers' lifetime.
+        self.published = PublishedTracks(config.max_tracks, T_PRED * self.step_ns + 3 * config.period_ns)
         self._reported_dropped: dict[str, int] = {}
         self.config = config
         self._apply(config)
@@ -233,7 +235,7 @@ class PredictionService:
             return False
         self.log(logging.WARNING, f"clock jumped back by {(last_ns - now_ns) / 1e9:.3f} s ({what}): clearing all tracks")
         self.tracks.clear()
-        self._published_ids = np.zeros(0, dtype=np.int64)
+        self.published.clear()
         self.clock.reset()
         return True
 
@@ -330,10 +332,10 @@ class PredictionService:
         fb = self._fallback_tracks(history, predicted, buf.last_stamp[slots], now_ns)
         fb_paths, fb_kind = fallback_paths(history[:, fb], shift=shift[fb])
         fb_ids = buf.ids[slots[fb]]
-        self._check_duplicate_ids(np.concatenate([ids, fb_ids]), now_ns)
-        published = np.unique(np.concatenate([ids, fb_ids]))
-        withdrawn = np.setdiff1d(self._published_ids, published)
-        self._published_ids = published
+        pub = np.concatenate([np.flatnonzero(predicted), np.flatnonzero(fb)])
+        out_ids, w_out, w_ns, w_ids = self.published.update(slots[pub], namespaces[pub], buf.ids[slots[pub]],
+                                                             buf.first_stamp[slots[pub]], now_ns)
+        self._check_duplicate_ids(out_ids, now_ns)
         self.ticks += 1
         result = TickResult(
             stamp_ns=stamp_ns,
@@ -348,7 +350,11 @@ class PredictionService:
             predicted=predicted,
             obstacles=pred.obstacles,
             first_pass_only=nodes is None,
-            withdrawn_ids=withdrawn,
+            withdrawn_ids=w_ids,
+            withdrawn_namespaces=w_ns,
+            withdrawn_output_ids=w_out,
+            output_ids=out_ids[: len(ids)],
+            fallback_output_ids=out_ids[len(ids):],
             probabilities=pred.probabilities[:k][:, predicted],
             ranked=bool(getattr(self.predictor, "ranked", False)),
             guess_first=getattr(self.predictor, "lead", None) is not None,
@@ -385,7 +391,7 @@ class PredictionService:
     def _check_duplicate_ids(self, ids: np.ndarray, now_ns: int) -> None:
         _, counts = np.unique(ids, return_counts=True)
         dup = int((counts - 1).sum())
-        self.reject("duplicate_output_id", dup, "tracks of different namespaces share an id; set track_namespaces", now_ns)
+        self.reject("duplicate_output_id", dup, "two published tracks got one output id (an internal error)", now_ns)
 
     # --- health -----------------------------------------------------------------
 
