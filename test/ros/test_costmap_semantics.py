@@ -173,3 +173,20 @@ def test_predictions_vanish_when_the_node_deactivates(tiny_checkpoint: Path) -> 
         executor.shutdown()
         peer.destroy_node()
         predictor.destroy_node()
+
+
+def test_the_cost_grid_cannot_clear_a_lidar_obstacle() -> None:
+    """Catches: a StaticLayer that overwrites (use_maximum false: a free prediction cell erases the lidar's lethal one).
+
+    nav2_costmap_2d ``updateWithMax`` (rolling StaticLayer, use_maximum): a layer cell that is not NO_INFORMATION is
+    written only where it is higher than the master's or the master's is unknown."""
+    prob = np.array([[0.7, 0.4], [0.2, 0.35], [0.1, 0.25]])
+    msg = predicted_cost_message(tick_result(probabilities=prob))
+    grid = static_layer_cost(np.frombuffer(bytes(msg.data), dtype=np.int8), trinary=False).reshape(msg.info.height, msg.info.width)
+    rng = np.random.default_rng(3)
+    master = np.where(rng.random(grid.shape) < 0.2, 254, np.where(rng.random(grid.shape) < 0.1, 255, 0))  # lidar + unknown
+    use_maximum = docs_costmap_layers()["nav2_costmap_2d::StaticLayer"]["_costmap"]["use_maximum"]
+    take = (grid != 255) & ((master == 255) | (grid > master)) if use_maximum else np.ones(grid.shape, dtype=bool)
+    merged = np.where(take, grid, master)
+    assert (merged[master == 254] == 254).all()  # every lidar obstacle survives
+    assert (merged >= np.where(master == 255, 0, master)).all() and (merged[grid > 0] > 0).all()
