@@ -52,6 +52,7 @@ from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.core.service import LogFn, PredictionService, ServiceConfig, TickResult, step_ns
 from stgnit_ros.core.tf_buffer import TfBuffer
 from stgnit_ros.ros.callbacks import DIAGNOSTICS_PERIOD_S, NODE_NAME, PredictorCallbacks
+from stgnit_ros.ros.frames import PendingInputs, Tf2Lookup
 from stgnit_ros.ros.messages import track_update_from_markers
 
 PATHS_TOPIC = "/predicted_paths"
@@ -217,9 +218,10 @@ def replay(
     """Replay ``bag_path`` through the node's callbacks; write the published messages to ``out``.
 
     Transforms come from the bag's ``tf_topic`` and ``tf_static_topic`` into a :class:`TfBuffer`, fed in log-time
-    order as the node's tf listener would be: each detection is transformed into ``global_frame`` at its own stamp
-    (interpolated, no extrapolation beyond the buffer's tolerance), and a detection without a transform is
-    counted (``no_transform``; the buffer's ``tf_misses`` say why). A cut-off bag is replayed up to its last
+    order as the node's tf listener would be, with the node's policy (``ros/frames.py``): each detection is
+    transformed into ``global_frame`` at its own stamp (interpolated, never extrapolated); a tracks message whose
+    transform is not there yet waits up to ``TF_WAIT_S`` of bag time for it; a detection without a transform is
+    counted (``no_transform``; ``tf_misses`` say why). A cut-off bag is replayed up to its last
     whole message: ticks strictly before it, so they saw what the whole bag's ticks saw.
 
     Raises:
@@ -230,9 +232,21 @@ def replay(
     tracks = bag.on(tracks_topic)
     service = PredictionService.from_config(config, log=log)
     callbacks = PredictorCallbacks(service, NODE_NAME)
-    frames = TfBuffer()
+    buffer = TfBuffer(tolerance_s=0.0)  # the node's policy (ros/frames.py): at the stamp, never extrapolated
+    frames = Tf2Lookup(buffer)
     service.set_frame_lookup(frames)
+    pending = PendingInputs()  # a tracks message waits up to TF_WAIT_S (bag time) for the transform at its stamp
+    target = config.global_frame
     transforms = {"dynamic": 0, "static": 0}
+
+    def waiting(item: tuple[Any, int]) -> bool:
+        update = item[0]
+        pairs = {(f, int(st)) for f, st in zip(update.frame_ids, update.stamps_ns) if f != target}
+        return any(frames.late(target, f, st) for f, st in pairs)
+
+    def release(now_ns: int) -> None:
+        for update, receive_ns in pending.release(now_ns, waiting):
+            callbacks.on_track_update(update, receive_ns)
     period = config.period_ns
     next_tick = tracks[0].log_time_ns + round(config.tick_delay_s * 1e9)
     next_diag = tracks[0].log_time_ns
@@ -243,6 +257,7 @@ def replay(
         nonlocal next_tick, next_diag
         while min(next_tick, next_diag) <= until_ns:
             if next_tick <= next_diag:
+                release(next_tick)  # what waited for a transform long enough goes in before the tick
                 out_msgs = callbacks.on_tick(next_tick)
                 if out_msgs is not None:
                     ticks.append(out_msgs[0])
@@ -255,16 +270,24 @@ def replay(
     for m in bag.messages:
         run_timers(m.log_time_ns - 1)  # ticks strictly before this message; a message at a tick's time comes first
         if m.topic == tracks_topic:
-            callbacks.on_tracks(m.message, m.log_time_ns)
+            update = callbacks.track_update(m.message, m.log_time_ns)
+            if update is not None:
+                pending.push((update, m.log_time_ns), m.log_time_ns)
         elif m.topic == map_topic:
             callbacks.on_map(m.message, m.log_time_ns)
         elif m.topic in (tf_topic, tf_static_topic):
             static = m.topic == tf_static_topic
-            transforms["static" if static else "dynamic"] += feed_tf(frames, m.message, static)
+            transforms["static" if static else "dynamic"] += feed_tf(buffer, m.message, static)
+        release(m.log_time_ns)
     # a cut-off bag may have lost messages logged at its last time: its ticks end strictly before it
     run_timers(bag.messages[-1].log_time_ns - (1 if bag.truncated else 0))
-    if frames.rejected:
-        transforms["rejected"] = frames.rejected
+    left = pending.drain()
+    for update, receive_ns in left:  # still waiting at the end: ingested, the missing transforms counted
+        callbacks.on_track_update(update, receive_ns)
+    if buffer.rejected:
+        transforms["rejected"] = buffer.rejected
+    if pending.waited or pending.expired or left:
+        transforms["tracks_waited"], transforms["tracks_wait_expired"] = pending.waited, pending.expired + len(left)
     if out is not None:
         write_messages(out, published, {"source": f"stgnit-replay {Path(bag_path).name}"})
     k = min(SCORE_K, config.num_modes)

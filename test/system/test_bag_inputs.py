@@ -58,10 +58,12 @@ def walkers(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array([3, 4, 5, 6]), start + k * 0.4 * vel + rng.normal(0, 0.03, (n_steps, 4, 2))
 
 
-def robot_records(n_steps: int, in_odom: bool, tf_until_step: int | None = None) -> list[tuple[str, int, object]]:
+def robot_records(n_steps: int, in_odom: bool, tf_until_step: int | None = None,
+                  tf_lag_ns: int = 0) -> list[tuple[str, int, object]]:
     """The bag's records: /tracks in ``laser`` (with /tf at 20 Hz and /tf_static) or the same scene in ``odom``.
 
-    ``tf_until_step``: /tf stops after this step (the later detections have no transform).
+    ``tf_until_step``: /tf stops after this step (the later detections have no transform). ``tf_lag_ns``: each
+    transform is logged this long after its stamp (the tracks ``TRACKER_DELAY`` after theirs).
     """
     ids, pos = walkers(n_steps)
     records: list[tuple[int, int, str, object]] = []
@@ -72,7 +74,8 @@ def robot_records(n_steps: int, in_odom: bool, tf_until_step: int | None = None)
         for k in range(-20, last_tf // 50_000_000 + 1):  # 20 Hz, on the tracker's stamps as well
             stamp = T0 + k * 50_000_000
             pose = robot_pose((stamp - T0) / S)
-            records.append((stamp, 1, TF_TOPIC, tf_message([(stamp, "odom", "base_link", (pose.x, pose.y, 0.0), yaw_q(pose.yaw))])))
+            pose_tf = (stamp, "odom", "base_link", (pose.x, pose.y, 0.0), yaw_q(pose.yaw))
+            records.append((stamp + tf_lag_ns, 1, TF_TOPIC, tf_message([pose_tf])))
     for k in range(n_steps):
         stamp = T0 + k * STEP
         records.append((stamp, 0, CLOCK_TOPIC, clock_message(stamp)))
@@ -88,15 +91,19 @@ def robot_records(n_steps: int, in_odom: bool, tf_until_step: int | None = None)
     return [(topic, t, msg) for t, _, topic, msg in records]
 
 
-def test_moving_robot_tf_bag_equals_the_scene_in_odom(tmp_path: Path, small_checkpoint: Path) -> None:
+@pytest.mark.parametrize("tf_lag_ms", [0, 45])
+def test_moving_robot_tf_bag_equals_the_scene_in_odom(tmp_path: Path, small_checkpoint: Path, tf_lag_ms: int) -> None:
     """Walkers seen from a laser on a robot driving a curve (odom <- base_link in /tf, base_link <- laser static),
-    replayed with global_frame odom, give the same predictions as the scene given in odom, to 1e-6; once /tf stops,
-    the later detections are counted as missing transforms, not approximated.
+    replayed with global_frame odom, give the same predictions as the scene given in odom, to 1e-6, also when each
+    transform is logged 15 ms after the tracks that need it (they wait, as in the node); once /tf stops, the later
+    detections are counted as missing transforms, not approximated.
 
     Catches: /tf not read, a transform taken at the wrong stamp (the robot moves 0.36 m a step), a wrong chain order,
-    the static mount ignored, extrapolation past the last transform, misses not counted."""
+    the static mount ignored, extrapolation past the last transform, no wait for a late transform, misses not
+    counted."""
     n_steps, stop = 40, 30
-    write_messages(tmp_path / "robot", robot_records(n_steps, in_odom=False, tf_until_step=stop))
+    records = robot_records(n_steps, in_odom=False, tf_until_step=stop, tf_lag_ns=tf_lag_ms * 1_000_000)
+    write_messages(tmp_path / "robot", records)
     write_messages(tmp_path / "odom", robot_records(n_steps, in_odom=True))
     config = ServiceConfig(model_path=str(small_checkpoint), global_frame="odom")
     robot, odom = replay(tmp_path / "robot", config), replay(tmp_path / "odom", config)
@@ -118,6 +125,8 @@ def test_moving_robot_tf_bag_equals_the_scene_in_odom(tmp_path: Path, small_chec
     assert robot.tf_misses == {"after_last": missed_steps}
     assert "no_transform" not in odom.dropped and not odom.tf_misses
     assert robot.transforms["static"] == 1 and robot.transforms["dynamic"] == 20 + stop * 8 + 1
+    assert robot.transforms.get("tracks_waited", 0) == (stop + 1 if tf_lag_ms > 30 else 0)  # 15 ms each, then in
+    assert robot.transforms["tracks_wait_expired"] == missed_steps
     text = summary(robot, "robot")
     assert "after_last" in text and "transforms" in text
 
