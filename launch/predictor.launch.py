@@ -14,8 +14,8 @@ Arguments (``ros2 launch stgnit_ros predictor.launch.py --show-args``):
   lifecycle manager (``nav2_lifecycle_manager`` or ``ros2 lifecycle set``);
 - ``log_level`` (info): the node's log level;
 - ``rviz`` (false): also start rviz2 with ``rviz/stgnit.rviz`` (``rviz_config`` for another file);
-- ``tracks``, ``tracks_poses``, ``map``: topics the inputs are remapped to; ``predicted_paths``, ``predicted_points``:
-  topics the outputs are remapped to (relative names resolve in ``namespace``).
+- ``tracks``, ``tracks_poses``, ``map``: topics the inputs are remapped to; ``predicted_paths``, ``predicted_points``,
+  ``predicted_costmap``, ``predicted_people``: topics the outputs are remapped to (relative names resolve in ``namespace``).
 
 ``/tf`` and ``/tf_static`` are remapped to ``tf`` and ``tf_static`` (as Nav2's bringup does), so on a
 namespaced robot the node reads that robot's transforms.
@@ -46,8 +46,10 @@ ARGUMENTS = [
     ("map", "map", "input: nav_msgs/OccupancyGrid topic"),
     ("predicted_paths", "predicted_paths", "output: visualization_msgs/MarkerArray of the predicted paths"),
     ("predicted_points", "predicted_points", "output: sensor_msgs/PointCloud2 of the predicted points (Nav2 source)"),
+    ("predicted_costmap", "predicted_costmap", "output: nav_msgs/OccupancyGrid of the graded predicted cost (Nav2 StaticLayer)"),
+    ("predicted_people", "predicted_people", "output: stgnit_msgs/PredictedPeople, the typed output"),
 ]
-TOPICS = ("tracks", "tracks_poses", "map", "predicted_paths", "predicted_points")
+TOPICS = ("tracks", "tracks_poses", "map", "predicted_paths", "predicted_points", "predicted_costmap", "predicted_people")
 #: tf2's listener subscribes the absolute /tf and /tf_static; as in Nav2's bringup they are remapped to the relative
 #: names, so a node in namespace robot1 reads /robot1/tf (with an empty namespace they stay /tf and /tf_static).
 TF_REMAPS = [("/tf", "tf"), ("/tf_static", "tf_static")]

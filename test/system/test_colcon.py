@@ -155,7 +155,8 @@ def test_rviz_config_shows_tracks_paths_points_and_map() -> None:
     displays = {d["Topic"]["Value"]: d for d in config["Displays"] if "Topic" in d}
     classes = {topic: d["Class"] for topic, d in displays.items()}
     assert classes == {"/map": "rviz_default_plugins/Map", "/tracks": "rviz_default_plugins/MarkerArray",
-                       "/predicted_paths": "rviz_default_plugins/MarkerArray", "/predicted_points": "rviz_default_plugins/PointCloud2"}
+                       "/predicted_paths": "rviz_default_plugins/MarkerArray", "/predicted_points": "rviz_default_plugins/PointCloud2",
+                       "/predicted_costmap": "rviz_default_plugins/Map"}
     assert all(d["Enabled"] for d in displays.values())
     assert displays["/map"]["Topic"]["Durability Policy"] == "Transient Local"  # map_server latches
     assert displays["/tracks"]["Topic"]["Reliability Policy"] == "Best Effort"  # connects to either kind of tracker
