@@ -187,9 +187,12 @@ def bench_header(repo: Path, rel: str) -> dict[str, str]:
     return out
 
 
-def block_speed(repo: Path) -> list[str]:
-    rows = load_json(repo, BENCH)
-    head = bench_header(repo, BENCH_LOG)
+def block_speed(repo: Path, results: str = BENCH, log: str = BENCH_LOG) -> list[str]:
+    """The README's speed table from ``stgnit-bench``'s results JSON and its printed log (machine, date)."""
+    rows = load_json(repo, results)
+    if isinstance(rows, dict):  # a results file with a header beside its rows
+        rows = rows["rows"]
+    head = bench_header(repo, log)
     by = {(r["model"], r["n"], r["map"], r["threads"]): r for r in rows}
 
     def cell(model: str, n: int, mp: bool, th: int) -> str:
@@ -197,7 +200,7 @@ def block_speed(repo: Path) -> list[str]:
         return f"{r['p50_ms']:.1f} / {r['p99_ms']:.1f}" if r else "-"
 
     lines = [
-        source_line(BENCH, BENCH_LOG) + f" `make bench` on {head.get('machine', '?')}, {head.get('date', '?')}; "
+        source_line(results, log) + f" `make bench` on {head.get('machine', '?')}, {head.get('date', '?')}; "
         "one timer tick end to end (both passes, both output messages), p50 / p99 ms over 200 ticks.",
         "",
         "| pedestrians | map | STGN-IT, 1 thread | STGN-IT, 2 threads | first pass only, 1 thread | CVM, 1 thread | peak RSS MB |",
