@@ -79,11 +79,16 @@ class Row:
     ticks: int
     backend: str = "onnxruntime"
     scenes: float = 1.0
+    #: The tick's CPU time in this thread (``time.thread_time``; with 1 thread all of it): what other processes on a
+    #: busy machine inflate far less than the wall time.
+    cpu_p50_ms: float = 0.0
+    cpu_p99_ms: float = 0.0
 
     def result(self) -> dict[str, Any]:
         """The ``bench-results.json`` row."""
         return {"model": self.model, "n": self.n, "map": self.map, "threads": self.threads, "backend": self.backend,
-                "p50_ms": round(self.p50_ms, 3), "p99_ms": round(self.p99_ms, 3), "peak_rss_mb": round(self.peak_rss_mb, 1)}
+                "p50_ms": round(self.p50_ms, 3), "p99_ms": round(self.p99_ms, 3), "peak_rss_mb": round(self.peak_rss_mb, 1),
+                "cpu_p50_ms": round(self.cpu_p50_ms, 3), "cpu_p99_ms": round(self.cpu_p99_ms, 3)}
 
 
 def make_service(model: str, model_path: Path, threads: int, radius: tuple[float, float] | None, min_tracks: int = 0,
@@ -125,7 +130,7 @@ def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_
     per_tick = round(period / msg_dt)
     step_ns = round(STEP_S * 1e9)
     next_tick = t_ns + delay
-    latencies, model_ms, ingest_ms, obstacles, scenes = [], [], [], [], []
+    latencies, cpu, model_ms, ingest_ms, obstacles, scenes = [], [], [], [], [], []
     stages: dict[str, list[float]] = {s: [] for s in STAGES}
     near = 0
     for k in range(WARMUP_TICKS + ticks):
@@ -139,15 +144,16 @@ def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_
             t0 = time.perf_counter()
             callbacks.on_tracks(msg, t_ns)
             ingest_ms.append((time.perf_counter() - t0) * 1e3)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         out = callbacks.on_tick(next_tick)
-        dt = time.perf_counter() - t0
+        dt, dc = time.perf_counter() - t0, time.thread_time() - c0
         next_tick += period
         if out is None:
             raise RuntimeError(f"tick failed: {dict(service.dropped)}")
         if k < WARMUP_TICKS:
             continue
         latencies.append(dt * 1e3)
+        cpu.append(dc * 1e3)
         tm = callbacks.tick_timings
         for s in STAGES:
             stages[s].append(tm.get(s, 0.0) * 1e3)
@@ -170,6 +176,7 @@ def run_row(model: str, n: int, with_map: bool, threads: int, ticks: int, model_
         edge_radius=service.config.edge_radius, obstacle_edge_radius=service.config.obstacle_edge_radius,
         edge_radius_min_tracks=service.config.edge_radius_min_tracks, ticks=len(lat),
         backend="cvm" if model == "cvm" else service.predictor.backend, scenes=float(np.mean(scenes)),
+        cpu_p50_ms=float(np.percentile(cpu, 50)), cpu_p99_ms=float(np.percentile(cpu, 99)),
     )
 
 
@@ -190,18 +197,25 @@ def _cell(r: Row | None) -> str:
     return "-" if r is None else f"{r.p50_ms:.1f} / {r.p99_ms:.1f}"
 
 
-def _ratio(r: Row | None, ref: Row | None) -> str:
-    """``p50 / p99`` of ``r`` as multiples of ``ref``'s (constant velocity in the same run)."""
-    if r is None or ref is None or ref.p50_ms <= 0 or ref.p99_ms <= 0:
+def _ratio(r: Row | None, ref: Row | None, cpu: bool = False) -> str:
+    """``p50 / p99`` of ``r`` as multiples of ``ref``'s (constant velocity in the same run); ``cpu``: of the CPU times."""
+    if r is None or ref is None:
         return "-"
-    return f"{r.p50_ms / ref.p50_ms:.1f}x / {r.p99_ms / ref.p99_ms:.1f}x"
+    if cpu:
+        a50, a99, b50, b99 = r.cpu_p50_ms, r.cpu_p99_ms, ref.cpu_p50_ms, ref.cpu_p99_ms
+    else:
+        a50, a99, b50, b99 = r.p50_ms, r.p99_ms, ref.p50_ms, ref.p99_ms
+    if b50 <= 0 or b99 <= 0:
+        return "-"
+    return f"{a50 / b50:.1f}x / {a99 / b99:.1f}x"
 
 
 def format_table(rows: list[Row]) -> str:
     """The Markdown table: one line per (threads, map, n), the three models side by side, STGN-IT as multiples of CVM."""
     by = {(r.model, r.n, r.map, r.threads): r for r in rows}
-    head = ("| threads | map | n | scenes | STGN-IT p50 / p99 ms | x CVM (p50 / p99) | model-only p50 | first pass p50 / p99 "
-            "| CVM p50 / p99 | peak RSS MB | obstacle nodes | shares: buffers / graph / DBSCAN / pass 1 / obstacles / pass 2 / messages |")
+    head = ("| threads | map | n | scenes | STGN-IT p50 / p99 ms | x CVM (p50 / p99) | CPU ms p50 / p99 | CPU x CVM | model-only p50 "
+            "| first pass p50 / p99 | CVM p50 / p99 | peak RSS MB | obstacle nodes "
+            "| shares: buffers / graph / DBSCAN / pass 1 / obstacles / pass 2 / messages |")
     lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
     for thr, mp, n in sorted({(r.threads, r.map, r.n) for r in rows}):
         s, f, c = by.get(("stgnit", n, mp, thr)), by.get(("stgnit_first_pass", n, mp, thr)), by.get(("cvm", n, mp, thr))
@@ -209,6 +223,7 @@ def format_table(rows: list[Row]) -> str:
         shares = " / ".join(f"{100 * s.shares[k]:.0f}" for k in STAGES) + " %" if s else "-"
         lines.append(
             f"| {thr} | {'yes' if mp else 'no'} | {n} | {main.scenes:.0f} | {_cell(s)} | {_ratio(s, c)} "
+            f"| {f'{s.cpu_p50_ms:.1f} / {s.cpu_p99_ms:.1f}' if s else '-'} | {_ratio(s, c, cpu=True)} "
             f"| {f'{s.model_p50_ms:.1f}' if s else '-'} | {_cell(f)} | {_cell(c)} | {main.peak_rss_mb:.0f} "
             f"| {f'{s.obstacle_nodes:.0f}' if s else '-'} | {shares} |"
         )
