@@ -114,15 +114,23 @@ class Bag:
     path: str = ""
     truncated: str = ""
     undecodable: dict[str, int] = field(default_factory=dict)
+    #: A cut-off bag: the latest log time of a whole message on any topic (everything logged before it was read).
+    read_until_ns: int | None = None
 
     def on(self, topic: str) -> list[BagMessage]:
         return [m for m in self.messages if m.topic == topic]
+
+    @property
+    def last_ns(self) -> int:
+        """The last log time read (on any topic of a cut-off bag; 0 for an empty one)."""
+        last = self.messages[-1].log_time_ns if self.messages else 0
+        return max(last, self.read_until_ns or 0)
 
     def extent(self) -> str:
         """How much was read: messages, seconds of bag, the last stamp."""
         if not self.messages:
             return "0 messages"
-        first, last = self.messages[0].log_time_ns, self.messages[-1].log_time_ns
+        first, last = self.messages[0].log_time_ns, self.last_ns
         return f"{len(self.messages)} messages, {(last - first) / 1e9:.1f} s of bag, last stamp {last / 1e9:.3f}"
 
 
@@ -361,8 +369,9 @@ class _Read:
     topics: dict[str, str] = field(default_factory=dict)
     undecodable: dict[str, int] = field(default_factory=dict)
     truncated: str = ""
-    #: Whole messages found on any topic (read or not).
+    #: Whole messages found on any topic (read or not), and the latest log time among them.
     found: int = 0
+    last_ns: int | None = None
 
 
 def _read_rosbag2(path: Path, wanted: set[str] | None) -> _Read:
@@ -392,6 +401,8 @@ def _read_mcap_stream(files: list[Path], wanted: set[str] | None) -> _Read:
         found = read_mcap_stream(file)
         out.topics.update(found.topics)
         out.found += len(found.messages)
+        if found.messages:
+            out.last_ns = max(out.last_ns or 0, max(m.log_time_ns for m in found.messages))
         decoders: dict[str, Any] = {}
         for m in found.messages:
             if wanted is not None and m.topic not in wanted:
@@ -479,7 +490,7 @@ def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> Bag:
             custom = dict(info.get("custom_data") or {})
         except Exception:  # noqa: BLE001 - the messages were read; the custom data is optional
             custom = {}
-    return Bag(read.messages, custom, read.topics, str(path), read.truncated, read.undecodable)
+    return Bag(read.messages, custom, read.topics, str(path), read.truncated, read.undecodable, read.last_ns)
 
 
 def _bag_files(directory: Path, suffix: str) -> list[Path]:

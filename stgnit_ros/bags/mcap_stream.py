@@ -5,8 +5,9 @@ often inside a chunk; readers that start from the footer (rosbags) refuse it. Th
 reader walks the records from the start: schemas, channels and messages at top level
 and inside chunks (uncompressed, zstd or lz4), and keeps every message whose record
 is complete. A chunk cut off part-way is decompressed as far as its bytes go (a
-compressed one up to its last whole zstd or lz4 block) and its whole records are kept. It stops at the data section's end, at the first record that
-does not fit the file, or at bytes that are not an MCAP record, and says which.
+compressed one up to its last whole zstd or lz4 block) and its whole records are kept.
+It stops at the data section's end, at the first record that does not fit the file,
+or at bytes that are not an MCAP record, and says which.
 """
 
 from __future__ import annotations

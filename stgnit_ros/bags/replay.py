@@ -279,8 +279,8 @@ def replay(
             static = m.topic == tf_static_topic
             transforms["static" if static else "dynamic"] += feed_tf(buffer, m.message, static)
         release(m.log_time_ns)
-    # a cut-off bag may have lost messages logged at its last time: its ticks end strictly before it
-    run_timers(bag.messages[-1].log_time_ns - (1 if bag.truncated else 0))
+    # a cut-off bag may have lost messages logged at the last time read (on any topic): its ticks end strictly before
+    run_timers(bag.last_ns - 1 if bag.truncated else bag.messages[-1].log_time_ns)
     left = pending.drain()
     for update, receive_ns in left:  # still waiting at the end: ingested, the missing transforms counted
         callbacks.on_track_update(update, receive_ns)
