@@ -84,7 +84,8 @@ def test_a_lagging_tracker_is_predicted_within_the_tolerance(tiny_checkpoint: Pa
     tick_ns = last.stamp_ns + DELAY + last.latency_ns
     newest = tick_ns - TRACKER_DT - lag_ns  # the last message before the tick
     assert last.stamp_ns - PERIOD < newest <= last.stamp_ns  # t0 is the step of the newest detection
-    np.testing.assert_allclose(last.history[-1], walkers(newest)[last.scene_ids], atol=1e-9)
+    # the position at t0's instant, extrapolated from the newest detections (history_sampling interpolate, the default)
+    np.testing.assert_allclose(last.history[-1], walkers(last.stamp_ns)[last.scene_ids], atol=1e-9)
     health = cb.service.health()
     assert abs(health.input_lag_ms - lag_s * 1e3) < 1.0
     assert health.problems == [] and dict(cb.service.dropped) == {} and not log.warnings()
