@@ -10,7 +10,7 @@ OUT=${1:-out/results}
 BIN=.venv/bin
 mkdir -p "$OUT"
 "$BIN/stgnit-eval" --data-root ../shared/data --out "$OUT/eth_ucy" --quiet
-# Simulated test scenes (data/simulated.py, held out of every training): the default model
+# Simulated test scenes (data/sim_dataset.py, held out of every training): the default model
 # stgnit_all.pt (trained on every ETH/UCY recording and the simulated training scenes).
 "$BIN/stgnit-eval" --dataset sim --out "$OUT/sim" --quiet
 # Walkers heading at a wall / a column in a map given to the predictor.

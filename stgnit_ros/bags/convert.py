@@ -32,8 +32,9 @@ import numpy as np
 from stgnit_ros.config import STEP_S
 from stgnit_ros.core.history import observed_mask
 from stgnit_ros.core.obstacles import OccupancyMap
-from stgnit_ros.data.occlusion import OcclusionConfig, OcclusionResult, Sensor, edge_sensor, history_stats, occlude
-from stgnit_ros.data.simulate import LAYOUTS
+from stgnit_ros.data.line_of_sight import Sensor, edge_sensor
+from stgnit_ros.data.occlusion import OcclusionConfig, OcclusionResult, history_stats, occlude
+from stgnit_ros.data.sim_layout import LAYOUTS
 
 #: Stamp of step 0 in every converted bag (2023-11-14T22:13:20Z), so bags are deterministic.
 EPOCH_NS = 1_700_000_000 * 10**9
@@ -82,7 +83,7 @@ def empty_grid(positions: np.ndarray, resolution: float = 0.1, margin: float = 3
 
 
 def parse_sensor(text: str, positions: np.ndarray, grid: OccupancyMap | None, range_m: float, fov_deg: float) -> Sensor | None:
-    """``--sensor``: ``none``, ``origin`` (0, 0 facing +x), ``auto`` (:func:`~stgnit_ros.data.occlusion.edge_sensor`) or ``X,Y,YAW_DEG``."""
+    """``--sensor``: ``none``, ``origin`` (0, 0 facing +x), ``auto`` (:func:`edge_sensor`) or ``X,Y,YAW_DEG``."""
     key = text.strip().lower()
     if key == "none":
         return None
@@ -228,7 +229,7 @@ def _grid_args(p: argparse.ArgumentParser) -> None:
 
 
 def _stcrowd_conversion(root: Path, sequence: int, args: argparse.Namespace, source: dict[str, Any]) -> Conversion:
-    from stgnit_ros.data.stcrowd import GridConfig, load_sequence
+    from stgnit_ros.data.stcrowd_grid import GridConfig, load_sequence
 
     grid_cfg = GridConfig(resolution=args.resolution, band_low=args.band[0], band_high=args.band[1], min_hit_share=args.min_hit_share)
     with warnings.catch_warnings(record=True) as caught:
@@ -290,7 +291,8 @@ def _cmd_eth_ucy(args: argparse.Namespace) -> Conversion:
 def _cmd_simulate(args: argparse.Namespace) -> Conversion:
     import tempfile
 
-    from stgnit_ros.data.simulate import SceneConfig, simulate_scene, write_stcrowd
+    from stgnit_ros.data.sim_crowd import SceneConfig, simulate_scene
+    from stgnit_ros.data.sim_export import write_stcrowd
 
     scene = SceneConfig(
         seed=args.sim_seed, layout=args.layout, duration_s=args.duration, spawn_rate=args.spawn_rate, n_sitting=args.sitting

@@ -143,7 +143,7 @@ def stgnit_predictions(
 def scene_recordings(scene: str, data_root: Path, sim_cache: Path | None = None) -> tuple[list, list]:
     """``(test recordings, training recordings)`` of a test scene; ``sim`` = the simulated test scenes."""
     if scene == SIM_SCENE:
-        from stgnit_ros.data.simulated import load_simulated
+        from stgnit_ros.data.sim_dataset import load_simulated
 
         return load_simulated("test", cache_dir=sim_cache), load_simulated("train", cache_dir=sim_cache)
     return load_test_recordings(data_root, scene), load_split(data_root, scene, "train")

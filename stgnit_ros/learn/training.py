@@ -55,13 +55,13 @@ def training_recordings(dataset: str, data_root: Path, test_scene: str | None, p
     """Training (``part='train'``) or validation (``'val'``) recordings of a dataset.
 
     ``eth_ucy``: leave-one-scene-out splits (``test_scene`` None = every recording).
-    ``sim``: the simulated scenes (``data/simulated.py``; their own seeds per split).
+    ``sim``: the simulated scenes (``data/sim_dataset.py``; their own seeds per split).
     ``eth_ucy+sim``: both (the default model: ETH/UCY and scenes with obstacles in the way).
     """
     recs: list = []
     for name in dataset.split("+"):
         if name == "sim":
-            from stgnit_ros.data.simulated import load_simulated
+            from stgnit_ros.data.sim_dataset import load_simulated
 
             recs.extend(load_simulated(part, cache_dir=cache_dir))
         elif name == "eth_ucy":

@@ -6,17 +6,8 @@ import numpy as np
 import pytest
 
 from stgnit_ros.core.obstacles import OccupancyMap
-from stgnit_ros.data.occlusion import (
-    OcclusionConfig,
-    Sensor,
-    blocked_by_map,
-    blocked_by_pedestrians,
-    edge_sensor,
-    history_stats,
-    occlude,
-    random_removal,
-    sensor_visibility,
-)
+from stgnit_ros.data.line_of_sight import Sensor, blocked_by_map, blocked_by_pedestrians, edge_sensor, sensor_visibility
+from stgnit_ros.data.occlusion import OcclusionConfig, history_stats, occlude, random_removal
 
 
 def _one_step(*points: tuple[float, float]) -> np.ndarray:

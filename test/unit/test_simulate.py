@@ -11,20 +11,13 @@ pytest.importorskip("jupedsim", reason="the simulator (requirements-sim.txt) is 
 shapely = pytest.importorskip("shapely")
 
 from stgnit_ros.data.eth_ucy import windows  # noqa: E402
-from stgnit_ros.data.simulate import (  # noqa: E402
-    LAYOUTS,
-    Layout,
-    LidarConfig,
-    LidarModel,
-    Obstacle,
-    SceneConfig,
-    make_layout,
-    simulate_scene,
-    walkable_area,
-    write_stcrowd,
-)
-from stgnit_ros.data.simulated import SEED_BASE, SimulatedConfig, load_simulated, scene_configs  # noqa: E402
-from stgnit_ros.data.stcrowd import load_sequence, read_annotation  # noqa: E402
+from stgnit_ros.data.sim_crowd import SceneConfig, simulate_scene  # noqa: E402
+from stgnit_ros.data.sim_dataset import SEED_BASE, SimulatedConfig, load_simulated, scene_configs  # noqa: E402
+from stgnit_ros.data.sim_export import write_stcrowd  # noqa: E402
+from stgnit_ros.data.sim_layout import LAYOUTS, Layout, Obstacle, make_layout, walkable_area  # noqa: E402
+from stgnit_ros.data.sim_lidar import LidarConfig, LidarModel  # noqa: E402
+from stgnit_ros.data.stcrowd import read_annotation  # noqa: E402
+from stgnit_ros.data.stcrowd_grid import load_sequence  # noqa: E402
 
 SHORT = {"duration_s": 8.0, "warmup_s": 10.0, "spawn_rate": 1.0}
 

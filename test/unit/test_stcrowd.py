@@ -8,17 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stgnit_ros.data.stcrowd import (
-    GridConfig,
-    StcrowdFormatError,
-    build_grid,
-    load_sequence,
-    points_in_boxes,
-    read_annotation,
-    read_points,
-    read_split,
-    resolve_frame,
-)
+from stgnit_ros.data.stcrowd import StcrowdFormatError, read_annotation, read_split
+from stgnit_ros.data.stcrowd_grid import GridConfig, build_grid, load_sequence, points_in_boxes, read_points, resolve_frame
 
 GROUND = -1.5  # LiDAR 1.5 m above the ground
 #: Sequence 1, frame -> {id: (x, y, box height)}: id 1 walks with gaps at frames 2 and 4,

@@ -1,9 +1,10 @@
 """Simulated scenes as a dataset: :class:`Recording` objects with grids for train / val / test.
 
 Each scene goes the whole STCrowd path the bundled bags take: JuPedSim crowd
-(:mod:`stgnit_ros.data.simulate`) -> STCrowd-format annotation + LiDAR frames
-(in a temporary folder) -> :func:`stgnit_ros.data.stcrowd.load_sequence`
-(trajectories, LiDAR occupancy grid) -> the egocentric sensor model
+(:mod:`stgnit_ros.data.sim_crowd`) -> STCrowd-format annotation + LiDAR frames
+(:mod:`stgnit_ros.data.sim_export`, in a temporary folder) ->
+:func:`stgnit_ros.data.stcrowd_grid.load_sequence` (trajectories, LiDAR
+occupancy grid) -> the egocentric sensor model
 (:mod:`stgnit_ros.data.occlusion`, sensor at the LiDAR).
 
 In the returned :class:`Recording`:
@@ -33,9 +34,13 @@ import numpy as np
 
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.data.eth_ucy import Recording
-from stgnit_ros.data.occlusion import OcclusionConfig, OcclusionResult, Sensor, occlude
-from stgnit_ros.data.simulate import LAYOUTS, LidarConfig, SceneConfig
-from stgnit_ros.data.stcrowd import GridConfig, StcrowdSequence, load_sequence
+from stgnit_ros.data.line_of_sight import Sensor
+from stgnit_ros.data.occlusion import OcclusionConfig, OcclusionResult, occlude
+from stgnit_ros.data.sim_crowd import SceneConfig
+from stgnit_ros.data.sim_layout import LAYOUTS
+from stgnit_ros.data.sim_lidar import LidarConfig
+from stgnit_ros.data.stcrowd import StcrowdSequence
+from stgnit_ros.data.stcrowd_grid import GridConfig, load_sequence
 
 #: First seed of each split; scene i of a split has seed ``SEED_BASE[part] + i``.
 SEED_BASE = {"train": 10_000, "val": 20_000, "test": 30_000}
@@ -111,7 +116,8 @@ def simulate_and_read(
 
     ``workdir``: where the STCrowd files go (kept); None = a temporary folder (removed).
     """
-    from stgnit_ros.data.simulate import simulate_scene, write_stcrowd
+    from stgnit_ros.data.sim_crowd import simulate_scene
+    from stgnit_ros.data.sim_export import write_stcrowd
 
     occlusion = occlusion or lidar_sensor_occlusion()
     simulated = simulate_scene(scene)
