@@ -195,7 +195,7 @@ def test_cli_writes_bag_json_and_png(written_bag: Path, small_checkpoint: Path, 
     assert "minADE_3" in printed and "incomplete histories" in printed
     assert "constant velocity" in printed and "CVM-3" in printed
     figures = json.loads(js.read_text())
-    assert set(figures) == {"ade", "fde", "n", "n_incomplete", "k", "ade1", "fde1", "cv", "cvm3"} and figures["n"] > 0
+    assert set(figures) == {"ade", "fde", "n", "n_incomplete", "k", "ade1", "fde1", "cv", "cvm3", "lscv", "lscv3"} and figures["n"] > 0
     assert figures["cv"]["n"] == figures["cvm3"]["n"] == figures["n"] and figures["cvm3"]["angle_deg"] == CVM3_ANGLE_DEG
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     with Reader(out) as reader:
