@@ -48,6 +48,7 @@ CLOCK_TOPIC = "/clock"
 
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+POSE_ARRAY = "geometry_msgs/msg/PoseArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
 
 _INFINITE = QosTime(sec=9223372036, nsec=854775807)

@@ -34,6 +34,7 @@ from stgnit_ros.bags.io import (
     MAP_TOPIC,
     MARKER_ARRAY,
     OCCUPANCY_GRID,
+    POSE_ARRAY,
     TF_MESSAGE,
     TF_STATIC_TOPIC,
     TF_TOPIC,
@@ -53,6 +54,7 @@ from stgnit_ros.core.service import LogFn, PredictionService, ServiceConfig, Tic
 from stgnit_ros.core.tf_buffer import TfBuffer
 from stgnit_ros.ros.callbacks import DIAGNOSTICS_PERIOD_S, NODE_NAME, PredictorCallbacks
 from stgnit_ros.ros.frames import PendingInputs, Tf2Lookup
+from stgnit_ros.ros.inputs import POSES_TOPIC, track_update_from_pose_array
 from stgnit_ros.ros.messages import track_update_from_markers
 
 PATHS_TOPIC = "/predicted_paths"
@@ -186,22 +188,23 @@ def _from_tick_t0(predict: Any, history: np.ndarray, shift: np.ndarray | None) -
     return np.take_along_axis(long, steps[None, :, :, None], axis=1)
 
 
-def check_topics(bag: Bag, tracks_topic: str, map_topic: str, tf_topics: tuple[str, ...]) -> None:
-    """:class:`BagError` (one line naming the bag) unless ``tracks_topic`` holds readable MarkerArrays and the map and
-    tf topics, where present, have their types."""
+def check_topics(bag: Bag, tracks_topic: str, map_topic: str, tf_topics: tuple[str, ...], poses_topic: str = POSES_TOPIC) -> None:
+    """:class:`BagError` (one line naming the bag) unless ``tracks_topic`` (MarkerArray) or ``poses_topic``
+    (PoseArray) holds readable messages and every topic read has its type."""
     listed = ", ".join(f"{t} ({ty})" for t, ty in sorted(bag.topics.items())) or "none"
     if not bag.topics:
         raise BagError(f"{bag.path}: empty bag (no topics, no messages)")
-    if tracks_topic not in bag.topics:
+    if tracks_topic not in bag.topics and poses_topic not in bag.topics:
         raise BagError(f"{bag.path}: no {tracks_topic} messages; its topics: {listed} (--tracks-topic picks another)")
-    expected = {tracks_topic: MARKER_ARRAY, map_topic: OCCUPANCY_GRID, **{t: TF_MESSAGE for t in tf_topics}}
+    expected = {tracks_topic: MARKER_ARRAY, poses_topic: POSE_ARRAY, map_topic: OCCUPANCY_GRID, **{t: TF_MESSAGE for t in tf_topics}}
     for topic, want in expected.items():
         if topic in bag.topics and bag.topics[topic] != want:
             raise BagError(f"{bag.path}: {topic} is {bag.topics[topic]}, expected {want}")
-    if not bag.on(tracks_topic):
-        why = f" ({bag.undecodable[tracks_topic]} not decodable as {MARKER_ARRAY})" if bag.undecodable.get(tracks_topic) else ""
+    if not bag.on(tracks_topic) and not bag.on(poses_topic):
+        topic = tracks_topic if tracks_topic in bag.topics else poses_topic
+        why = f" ({bag.undecodable[topic]} not decodable as {bag.topics[topic]})" if bag.undecodable.get(topic) else ""
         read = f"read {bag.extent()}: " if bag.truncated else ""
-        raise BagError(f"{bag.path}: {read}no {tracks_topic} messages{why}; its topics: {listed}")
+        raise BagError(f"{bag.path}: {read}no {topic} messages{why}; its topics: {listed}")
 
 
 def replay(
@@ -214,6 +217,7 @@ def replay(
     cvm3_angle_deg: float = CVM3_ANGLE_DEG,
     tf_topic: str = TF_TOPIC,
     tf_static_topic: str = TF_STATIC_TOPIC,
+    poses_topic: str = "/" + POSES_TOPIC,
 ) -> ReplayResult:
     """Replay ``bag_path`` through the node's callbacks; write the published messages to ``out``.
 
@@ -227,9 +231,9 @@ def replay(
     Raises:
         BagError: the bag is missing, unreadable or has nothing usable (one line naming it).
     """
-    bag = read_bag(bag_path, topics={tracks_topic, map_topic, TRACKS_GT_TOPIC, tf_topic, tf_static_topic})
-    check_topics(bag, tracks_topic, map_topic, (tf_topic, tf_static_topic))
-    tracks = bag.on(tracks_topic)
+    bag = read_bag(bag_path, topics={tracks_topic, poses_topic, map_topic, TRACKS_GT_TOPIC, tf_topic, tf_static_topic})
+    check_topics(bag, tracks_topic, map_topic, (tf_topic, tf_static_topic), poses_topic)
+    tracks = [m for m in bag.messages if m.topic in (tracks_topic, poses_topic)]
     service = PredictionService.from_config(config, log=log)
     callbacks = PredictorCallbacks(service, NODE_NAME)
     buffer = TfBuffer(tolerance_s=0.0)  # the node's policy (ros/frames.py): at the stamp, never extrapolated
@@ -243,6 +247,13 @@ def replay(
         update = item[0]
         pairs = {(f, int(st)) for f, st in zip(update.frame_ids, update.stamps_ns) if f != target}
         return any(frames.late(target, f, st) for f, st in pairs)
+
+    def pose_update(msg: Any, now_ns: int) -> Any:
+        try:
+            return track_update_from_pose_array(msg)
+        except Exception as exc:  # noqa: BLE001 - as the node: counted, never raised
+            service.reject("internal_error", 1, f"tracks_poses: {exc!r}", now_ns)
+            return None
 
     def release(now_ns: int) -> None:
         for update, receive_ns in pending.release(now_ns, waiting):
@@ -269,8 +280,9 @@ def replay(
 
     for m in bag.messages:
         run_timers(m.log_time_ns - 1)  # ticks strictly before this message; a message at a tick's time comes first
-        if m.topic == tracks_topic:
-            update = callbacks.track_update(m.message, m.log_time_ns)
+        if m.topic in (tracks_topic, poses_topic):
+            update = (callbacks.track_update(m.message, m.log_time_ns) if m.topic == tracks_topic
+                      else pose_update(m.message, m.log_time_ns))
             if update is not None:
                 pending.push((update, m.log_time_ns), m.log_time_ns)
         elif m.topic == map_topic:
@@ -429,6 +441,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="network backend (overrides the params file; default onnxruntime)")
     parser.add_argument("--tracks-topic", default=TRACKS_TOPIC)
     parser.add_argument("--map-topic", default=MAP_TOPIC)
+    parser.add_argument("--poses-topic", default="/" + POSES_TOPIC,
+                        help="geometry_msgs/PoseArray tracker input (pose i = track i), read beside --tracks-topic")
     parser.add_argument("--tf-topic", default=TF_TOPIC, help="tf2_msgs/TFMessage topic of the dynamic transforms")
     parser.add_argument("--tf-static-topic", default=TF_STATIC_TOPIC, help="tf2_msgs/TFMessage topic of the static transforms")
     parser.add_argument("--cvm3-angle-deg", type=float, default=CVM3_ANGLE_DEG,
@@ -440,7 +454,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides = {"model_path": args.model_path, "device": args.device, "backend": args.backend}
         config = replace(config, **{k: v for k, v in overrides.items() if v is not None})
         result = replay(args.bag, config, args.out, tracks_topic=args.tracks_topic, map_topic=args.map_topic,
-                        cvm3_angle_deg=args.cvm3_angle_deg, tf_topic=args.tf_topic, tf_static_topic=args.tf_static_topic)
+                        cvm3_angle_deg=args.cvm3_angle_deg, tf_topic=args.tf_topic, tf_static_topic=args.tf_static_topic,
+                        poses_topic=args.poses_topic)
     except (ValueError, OSError, RuntimeError, KeyError) as exc:  # BagError among them: one line, no traceback
         print(f"stgnit-replay: error: {' '.join(str(exc).split()) or type(exc).__name__}", file=sys.stderr)
         return 2

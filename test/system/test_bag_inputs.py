@@ -391,3 +391,31 @@ def test_trackers_at_7_and_13_hz_predict_as_at_10_hz(tmp_path: Path) -> None:
         assert abs(figures[rate]["ade1"] - ref["ade1"]) < 0.05, rate
     latest = replay(tmp_path / "r7", ServiceConfig(history_sampling="latest")).figures()
     assert latest["cv"]["ade"] > 0.1
+
+
+def test_a_pose_array_tracker_replays_as_its_marker_array(tmp_path: Path, small_checkpoint: Path) -> None:
+    """The node's PoseArray input (pose i = track i) in a bag: the same predictions as the same people sent as
+    MarkerArray markers with the PoseArray's keys, and scored against /tracks_gt under those keys (catches the replay
+    ignoring the node's second tracker input)."""
+    from stgnit_ros.ros.inputs import POSE_ARRAY_NAMESPACE, pose_array_message
+
+    rng = np.random.default_rng(9)
+    start, vel = rng.uniform(0, 6, (3, 2)), rng.normal(0, 0.6, (3, 2))
+    poses, markers = [], []
+    for k in range(24):
+        stamp = T0 + k * STEP
+        pos = start + k * 0.4 * vel
+        seen = np.array([True, True, k < 18])  # the last slot's person leaves the array
+        slots = pos[seen]
+        truth = (TRACKS_GT_TOPIC, stamp, track_markers_message(np.arange(3), pos, "map", stamp, POSE_ARRAY_NAMESPACE))
+        poses += [("/tracks_poses", stamp, pose_array_message(slots, "map", stamp)), truth]
+        markers += [(TRACKS_TOPIC, stamp, track_markers_message(np.flatnonzero(seen), pos[seen], "map", stamp, POSE_ARRAY_NAMESPACE)),
+                    truth]
+    write_messages(tmp_path / "poses", poses)
+    write_messages(tmp_path / "markers", markers)
+    config = ServiceConfig(model_path=str(small_checkpoint))
+    a, b = replay(tmp_path / "poses", config), replay(tmp_path / "markers", config)
+    assert a.predictions > 0 and a.figures() == b.figures() and a.tally.n > 0
+    for x, y in zip(a.ticks, b.ticks, strict=True):
+        assert x.keys == y.keys
+        np.testing.assert_array_equal(x.paths, y.paths)
