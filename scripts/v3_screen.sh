@@ -14,6 +14,7 @@ declare -A ARMS=(
   [F_both_turn]="--set model.anchors=true --set model.agent_frame=true --set model.anchor_turn=true"
   [G_v2_jitter]="--set train.augment_jitter=0.05"
   [H_agent_jitter]="--set model.agent_frame=true --set train.augment_jitter=0.05"
+  [H_agent_jitter2]="--set model.agent_frame=true --set train.augment_jitter=0.02"
 )
 SEEDS=${SEEDS:-"0 1"}
 for arm in "$@"; do
