@@ -31,7 +31,7 @@ from stgnit_ros.bags.replay import replay
 from stgnit_ros.config import STEP_S
 from stgnit_ros.core.cost_grid import cost_grid, tick_cost_grid
 from stgnit_ros.core.service import ServiceConfig, TickResult
-from stgnit_ros.ros.messages import predicted_points
+from stgnit_ros.ros.point_cloud import predicted_points
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -18,14 +18,11 @@ from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from stgnit_ros.core.service import BadMessage, Health, PredictionService, TickResult
-from stgnit_ros.ros.messages import (
-    diagnostics_message,
-    occupancy_map_from_grid,
-    predicted_cost_message,
-    predicted_paths_message,
-    predicted_points_message,
-    track_update_from_markers,
-)
+from stgnit_ros.ros.costmap_message import predicted_cost_message
+from stgnit_ros.ros.diagnostics import diagnostics_message
+from stgnit_ros.ros.messages import occupancy_map_from_grid, track_update_from_markers
+from stgnit_ros.ros.path_markers import predicted_paths_message
+from stgnit_ros.ros.point_cloud import predicted_points_message
 from stgnit_ros.ros.typed_output import UNAVAILABLE, load_types, predicted_people_message
 
 NODE_NAME = "stgnit_predictor"

@@ -26,7 +26,8 @@ from std_msgs.msg import Header
 
 from stgnit_ros.config import STEP_S
 from stgnit_ros.core.service import TickResult
-from stgnit_ros.ros.messages import SOURCE_MODEL, fallbacks, mode_probabilities, ns_to_duration, ns_to_stamp
+from stgnit_ros.ros.messages import ns_to_duration, ns_to_stamp
+from stgnit_ros.ros.predicted_tracks import SOURCE_MODEL, fallbacks, mode_probabilities
 
 #: Topic of the typed output (relative, beside ``predicted_paths``).
 TOPIC = "predicted_people"

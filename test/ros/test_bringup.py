@@ -22,7 +22,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from stgnit_ros.ros.node import PredictorNode, bond_available
+from stgnit_ros.ros.bond import bond_available
+from stgnit_ros.ros.node import PredictorNode
 from test.ros.test_node import Harness, model_override, spin_until, tracker
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
@@ -155,9 +156,9 @@ def test_with_bondpy_the_node_forms_nav2s_bond_at_activate(small_checkpoint: Pat
     manager = manager_for(harness, bond_timeout_s=4.0)
     try:
         assert manager.startup(), manager.error
-        assert predictor.bond is not None
+        assert predictor.manager_bond.bond is not None
         assert manager.change_state(harness.service_prefix, Transition.TRANSITION_DEACTIVATE) is True
-        assert predictor.bond is None
+        assert predictor.manager_bond.bond is None
     finally:
         manager.close()
         harness.close()

@@ -29,8 +29,10 @@ from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.core.service import ServiceConfig
-from stgnit_ros.ros.messages import cloud_points, predicted_cost_message, predicted_points_message, track_markers_message
+from stgnit_ros.ros.costmap_message import predicted_cost_message
+from stgnit_ros.ros.messages import track_markers_message
 from stgnit_ros.ros.node import PredictorNode
+from stgnit_ros.ros.point_cloud import cloud_points, predicted_points_message
 from test.ros.test_costmap_source import NAV2_SENSOR_QOS, spin_until
 from test.ros.test_messages import CV_PATH, tick_result
 

@@ -22,8 +22,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import PointCloud2, PointField
 from visualization_msgs.msg import MarkerArray
 
-from stgnit_ros.ros.messages import cloud_points, stamp_to_ns, track_markers_message
+from stgnit_ros.ros.messages import stamp_to_ns, track_markers_message
 from stgnit_ros.ros.node import PredictorNode
+from stgnit_ros.ros.point_cloud import cloud_points
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 

@@ -17,8 +17,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from stgnit_ros.core.health import EXPLAINED
 from stgnit_ros.core.tf_buffer import TfBuffer
 from stgnit_ros.ros.frames import NO_TF2, tf2_available
+from stgnit_ros.ros.input_subscriptions import LOST_TRACKS, LOST_TRACKS_RMW
 from stgnit_ros.ros.messages import track_markers_message
-from stgnit_ros.ros.node import LOST_TRACKS, LOST_TRACKS_RMW, PredictorNode
+from stgnit_ros.ros.node import MAP_DISCARDED, PredictorNode
 from test.ros.test_node import Harness, model_override, spin_until, walkers
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
@@ -76,6 +77,7 @@ def test_diagnostics_show_every_counter_and_problem(small_checkpoint: Path, sour
             assert values[f"skipped: {reason}"] == str(count), reason
         assert values[f"dropped: {LOST_TRACKS}"] == str(service.dropped.get(LOST_TRACKS, 0))
         assert values[f"dropped: {LOST_TRACKS_RMW}"] == "0"
+        assert values[f"skipped: {MAP_DISCARDED}"] == "0"  # the map worker's count of maps dropped at deactivate
         assert values["lifecycle state"] == "active"
         assert values["clock"] == "OK: system time"
         assert values["global frame"] == "map"

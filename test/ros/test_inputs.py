@@ -10,7 +10,8 @@ import pytest
 from geometry_msgs.msg import PoseArray
 
 from stgnit_ros.ros.inputs import POSE_ARRAY_NAMESPACE, POSES_TOPIC, pose_array_message, track_update_from_pose_array
-from stgnit_ros.ros.node import TRACKS_QOS, PredictorNode
+from stgnit_ros.ros.node import PredictorNode
+from stgnit_ros.ros.qos import TRACKS_QOS
 from test.ros.test_node import Harness, model_override, spin_until, walkers
 
 S = 1_000_000_000

@@ -80,7 +80,7 @@ def test_lifecycle_transitions_over_dds(small_checkpoint: Path) -> None:
 
         assert manager.transition(Transition.TRANSITION_CLEANUP)
         assert manager.state() == "unconfigured"
-        assert predictor.service is None and predictor.paths_pub is None
+        assert predictor.service is None and predictor.outputs is None
         ns = predictor.get_namespace()
         assert {p.topic_name for p in predictor.publishers} & {f"{ns}/predicted_paths", f"{ns}/predicted_points"} == set()
 

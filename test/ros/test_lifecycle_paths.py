@@ -19,7 +19,7 @@ from visualization_msgs.msg import MarkerArray
 
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.ros.messages import occupancy_grid_message
-from stgnit_ros.ros.node import PredictorNode
+from stgnit_ros.ros.node import MAP_DISCARDED, PredictorNode
 from test.ros.test_node import Harness, model_override, spin_until, tracker
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
@@ -198,7 +198,7 @@ def test_a_map_converting_at_deactivate_is_not_installed(small_checkpoint: Path)
     """Catches a conversion on the executor's thread (the timer could not tick while it is held) and a deactivate that
     lets the conversion in flight install its map afterwards (the worker's ``cancel`` not called, or not honoured):
     the node stays without a map while inactive, counts the dropped conversion, and receives the latched map anew
-    when activated again."""
+    when activated again; and a discarded map missing from ``/diagnostics``."""
     harness = Harness(PredictorNode(parameter_overrides=model_override(small_checkpoint)))
     predictor = harness.predictor
     try:
@@ -215,6 +215,9 @@ def test_a_map_converting_at_deactivate_is_not_installed(small_checkpoint: Path)
         gated.gate.set()
         assert gated.done.wait(10.0) and spin_until(harness.executor, worker.idle, 5.0)
         assert predictor.service.map is None and worker.discarded == 1 and worker.converted == 0
+        # the dropped conversion is shown in /diagnostics beside the other map counters, not only counted
+        values = {kv.key: kv.value for kv in predictor.diagnostics().status[0].values}
+        assert values[f"skipped: {MAP_DISCARDED}"] == "1", values
         assert predictor.trigger_activate() == SUCCESS
         assert spin_until(harness.executor, lambda: predictor.service.map is not None, 10.0)
         assert worker.converted == 1

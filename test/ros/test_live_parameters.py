@@ -25,8 +25,10 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.core.obstacles import OccupancyMap
-from stgnit_ros.ros.messages import SOURCE_MODEL, cloud_points, occupancy_grid_message
+from stgnit_ros.ros.messages import occupancy_grid_message
 from stgnit_ros.ros.node import PredictorNode
+from stgnit_ros.ros.point_cloud import cloud_points
+from stgnit_ros.ros.predicted_tracks import SOURCE_MODEL
 from test.ros.test_node import model_override
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")

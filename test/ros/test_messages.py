@@ -17,18 +17,16 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.core.service import BadMessage, Health, ServiceConfig, TickResult
+from stgnit_ros.ros.diagnostics import diagnostics_message
 from stgnit_ros.ros.messages import (
-    cloud_points,
-    diagnostics_message,
     occupancy_grid_message,
     occupancy_map_from_grid,
-    path_markers_to_arrays,
-    predicted_paths_message,
-    predicted_points_message,
     stamp_to_ns,
     track_markers_message,
     track_update_from_markers,
 )
+from stgnit_ros.ros.path_markers import path_markers_to_arrays, predicted_paths_message
+from stgnit_ros.ros.point_cloud import cloud_points, predicted_points_message
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 

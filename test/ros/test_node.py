@@ -22,16 +22,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.core.service import ServiceConfig
-from stgnit_ros.ros.messages import (
-    cloud_points,
-    ns_to_stamp,
-    occupancy_grid_message,
-    path_markers_to_arrays,
-    stamp_to_ns,
-    track_markers_message,
-)
-from stgnit_ros.ros.node import MAP_QOS, PredictorNode
+from stgnit_ros.ros.messages import ns_to_stamp, occupancy_grid_message, stamp_to_ns, track_markers_message
+from stgnit_ros.ros.node import PredictorNode
 from stgnit_ros.ros.parameters import runtime_tunable
+from stgnit_ros.ros.path_markers import path_markers_to_arrays
+from stgnit_ros.ros.point_cloud import cloud_points
+from stgnit_ros.ros.qos import MAP_QOS
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -22,8 +22,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 from stgnit_ros.config import STEP_S, T_PRED
 from stgnit_ros.core.service import PredictionService, ServiceConfig, TrackUpdate
 from stgnit_ros.ros.callbacks import PredictorCallbacks
-from stgnit_ros.ros.messages import cloud_points, path_markers_by_source, track_markers_message
+from stgnit_ros.ros.messages import track_markers_message
 from stgnit_ros.ros.node import PredictorNode
+from stgnit_ros.ros.path_markers import path_markers_by_source
+from stgnit_ros.ros.point_cloud import cloud_points
 from test.ros.test_costmap_source import NAV2_SENSOR_QOS, spin_until
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")

@@ -12,8 +12,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
+from stgnit_ros.ros.input_subscriptions import LOST_TRACKS
 from stgnit_ros.ros.messages import track_markers_message
-from stgnit_ros.ros.node import LOST_TRACKS, PredictorNode
+from stgnit_ros.ros.node import PredictorNode
 from test.ros.test_node import model_override, spin_until
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import rclpy
 
-from stgnit_ros.ros.node import PredictorNode, spin_until_finalized
+from stgnit_ros.ros.node import PredictorNode
+from stgnit_ros.ros.spin import spin_until_finalized
 from test.ros.test_node import model_override
 
 

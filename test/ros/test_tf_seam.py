@@ -123,11 +123,11 @@ def test_node_waits_for_a_late_transform_and_uses_it_at_the_stamp(small_checkpoi
         odom_in_map(buf, now, 10.0)  # odom moves 10 m/s along x in map
         stamp = now + 200_000_000
         publish_in_odom(harness, stamp, [7], np.array([[1.0, 0.0]]))
-        assert spin_until(harness.executor, lambda: len(predictor._pending) == 1, 5.0)
+        assert spin_until(harness.executor, lambda: len(predictor.inputs.pending) == 1, 5.0)
         assert predictor.service.buffers.find([("people", 7)])[0] < 0  # held, not stored
         odom_in_map(buf, now + 400_000_000, 14.0)  # tf catches up: at the detection's stamp odom is at x = 12
-        assert spin_until(harness.executor, lambda: len(predictor._pending) == 0, 2.0)
-        assert predictor._pending.waited == 1 and predictor._pending.expired == 0
+        assert spin_until(harness.executor, lambda: len(predictor.inputs.pending) == 0, 2.0)
+        assert predictor.inputs.pending.waited == 1 and predictor.inputs.pending.expired == 0
         slot = int(predictor.service.buffers.find([("people", 7)])[0])
         assert slot >= 0 and "no_transform" not in predictor.service.dropped
         np.testing.assert_allclose(predictor.service.buffers.last_position[slot], [13.0, 0.0], atol=1e-6)
@@ -150,7 +150,7 @@ def test_node_drops_and_counts_what_never_gets_a_transform(small_checkpoint: Pat
         start = time.monotonic()
         assert spin_until(harness.executor, lambda: predictor.service.dropped.get("no_transform", 0) == 2, 5.0)
         assert time.monotonic() - start >= TF_WAIT_S * 0.9  # it did wait first
-        assert predictor._pending.expired == 1 and len(predictor._pending) == 0
+        assert predictor.inputs.pending.expired == 1 and len(predictor.inputs.pending) == 0
         assert predictor.frame_lookup.misses["after_last"] >= 1  # one lookup per (frame, stamp) of the message
         n = len(harness.diagnostics)
         assert spin_until(harness.executor, lambda: len(harness.diagnostics) > n, 3.0)

@@ -21,8 +21,10 @@ from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from stgnit_ros.ros import typed_output
-from stgnit_ros.ros.messages import cloud_points, path_markers_by_source, stamp_to_ns, track_markers_message
+from stgnit_ros.ros.messages import stamp_to_ns, track_markers_message
 from stgnit_ros.ros.node import PredictorNode
+from stgnit_ros.ros.path_markers import path_markers_by_source
+from stgnit_ros.ros.point_cloud import cloud_points
 from test.ros.test_costmap_source import spin_until
 from test.ros.test_messages import CV_PATH, STILL_PATH, tick_result
 
@@ -137,7 +139,7 @@ def test_the_node_runs_without_the_message_package(tiny_checkpoint: Path, monkey
             tracker.publish(track_markers_message(np.array([1]), np.array([[1.0, 2.0]]), "map", peer.get_clock().now().nanoseconds))
 
     try:
-        assert predictor.lifecycle_state == "active" and predictor.people_pub is None
+        assert predictor.lifecycle_state == "active" and predictor.outputs.people is None
         assert not [t for t, _ in predictor.get_publisher_names_and_types_by_node(predictor.get_name(), predictor.get_namespace())
                     if t.endswith("/predicted_people")]
         assert spin_until(executor, lambda: sum(c.width > 0 for c in clouds) >= 2, 10.0, publish)

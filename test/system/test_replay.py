@@ -30,7 +30,9 @@ from stgnit_ros.core.metrics import min_ade_fde
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.core.service import ServiceConfig
-from stgnit_ros.ros.messages import clock_message, cloud_points, path_markers_to_arrays, stamp_to_ns, track_markers_message
+from stgnit_ros.ros.messages import clock_message, stamp_to_ns, track_markers_message
+from stgnit_ros.ros.path_markers import path_markers_to_arrays
+from stgnit_ros.ros.point_cloud import cloud_points
 
 REPO = Path(__file__).resolve().parents[2]
 STEP = 400_000_000

@@ -26,7 +26,8 @@ from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.core.service import MAX_COORDINATE_M, PredictionService, ServiceConfig
 from stgnit_ros.ros.callbacks import PredictorCallbacks
-from stgnit_ros.ros.messages import cloud_points, occupancy_grid_message, track_markers_message
+from stgnit_ros.ros.messages import occupancy_grid_message, track_markers_message
+from stgnit_ros.ros.point_cloud import cloud_points
 from test.conftest import walking_scene
 
 NOW = 1_000_000_000_000  # ns, sim time
