@@ -2,7 +2,7 @@
 # The v3 screen (docs/results/diag/v3_screen.md): each arm trained on hotel's leave-one-scene-out training split
 # (ETH/UCY only) for the same fixed number of optimiser steps (3 x 120 batches of 16, cosine rate over them, no moving
 # average), two seeds, one thread, nice 15. Usage: scripts/v3_screen.sh ARM [ARM ...] (arms below); logs under
-# runs/v3_screen/<arm>_s<seed>/ and copied to docs/results/diag/v3_screen/.
+# runs/v3_screen/<arm>_s<seed>/ and copied to docs/results/diag/v3_screen/. EPOCHS=N: N x 120 steps (default 3).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 declare -A ARMS=(
@@ -15,6 +15,7 @@ declare -A ARMS=(
   [G_v2_jitter]="--set train.augment_jitter=0.05"
   [H_agent_jitter]="--set model.agent_frame=true --set train.augment_jitter=0.05"
   [H_agent_jitter2]="--set model.agent_frame=true --set train.augment_jitter=0.02"
+  [I_both_720]="--set model.anchors=true --set model.agent_frame=true"  # with EPOCHS=6: twice the steps
 )
 SEEDS=${SEEDS:-"0 1"}
 for arm in "$@"; do
@@ -24,7 +25,7 @@ for arm in "$@"; do
     # shellcheck disable=SC2086
     nice -n 15 .venv/bin/python -m stgnit_ros.tools.train --config config/train.yaml --dataset eth_ucy --test-scene hotel \
       --out "$out" --seed "$s" --quiet ${ARMS[$arm]} \
-      --set train.epochs=3 --set train.max_steps_per_epoch=120 --set train.lr_schedule=epochs --set train.ema_decay=0.0 \
+      --set train.epochs=${EPOCHS:-3} --set train.max_steps_per_epoch=120 --set train.lr_schedule=epochs --set train.ema_decay=0.0 \
       --set train.max_minutes=60 --set train.threads=1 > "$out.out" 2>&1
     mkdir -p docs/results/diag/v3_screen
     cp "$out/log.jsonl" "docs/results/diag/v3_screen/${arm}_s$s.log.jsonl"
