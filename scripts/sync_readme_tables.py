@@ -38,8 +38,8 @@ END = "<!-- /generated -->"
 ETH_UCY = "docs/results/eth_ucy.json"
 SIM = "docs/results/sim.json"
 BAGS = ("sim_doorway", "sim_kiosk", "sim_columns")
-BENCH = "docs/results/bench/v2/bench_round7-results.json"
-BENCH_LOG = "docs/results/bench/v2/bench_round7.txt"
+BENCH = "docs/results/bench/onnx/bench-cpu-results.json"
+BENCH_LOG = "docs/results/bench/onnx/bench-cpu.txt"
 CLONE = "docs/results/clone_size.json"
 SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 CONDITIONS = ("f", "p", "p-c")
@@ -201,7 +201,8 @@ def block_speed(repo: Path, results: str = BENCH, log: str = BENCH_LOG) -> list[
 
     lines = [
         source_line(results, log) + f" `make bench` on {head.get('machine', '?')}, {head.get('date', '?')}; "
-        "one timer tick end to end (both passes, both output messages), p50 / p99 ms over 200 ticks.",
+        "one timer tick end to end (both passes, both output messages; the network on ONNX Runtime, the default backend), "
+        "p50 / p99 ms; from 500 pedestrians on a concourse of separate groups. A busy shared machine: see docs/speed.md.",
         "",
         "| pedestrians | map | STGN-IT, 1 thread | STGN-IT, 2 threads | first pass only, 1 thread | CVM, 1 thread | peak RSS MB |",
         "|---|---|---|---|---|---|---|",
@@ -215,7 +216,7 @@ def block_speed(repo: Path, results: str = BENCH, log: str = BENCH_LOG) -> list[
                 f"| {cell('stgnit_first_pass', n, mp, 1)} | {cell('cvm', n, mp, 1)} | {by[('stgnit', n, mp, 1)]['peak_rss_mb']:.0f} |"
             )
     goals = []
-    for n, limit in ((50, 50.0), (200, 250.0)):
+    for n, limit in ((50, 15.0), (200, 40.0), (1000, 250.0)):
         got = [(th, by[("stgnit", n, True, th)]["p99_ms"]) for th in (1, 2) if ("stgnit", n, True, th) in by]
         if got:
             figures = ", ".join(f"{p99:.1f} ms on {th} thread{'s' if th > 1 else ''} ({'met' if p99 <= limit else 'missed'})"
