@@ -40,8 +40,12 @@ ADD_SKIPPED = ("not_body_marker", "duplicate_marker", "cleared_by_deleteall", "n
 PROFILE = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
 
+#: The cloud carries every mode over the whole horizon here, so that ``check_tick`` can count every path's points in it.
+WHOLE_CLOUD = {"cloud_modes": "all", "cloud_horizon_s": 4.8}
+
+
 def callbacks_for(checkpoint: Path, **overrides) -> PredictorCallbacks:
-    config = ServiceConfig(model_path=str(checkpoint), **overrides)
+    config = ServiceConfig(model_path=str(checkpoint), **(WHOLE_CLOUD | overrides))
     return PredictorCallbacks(PredictionService.from_config(config, log=lambda level, text: None))
 
 
