@@ -374,7 +374,8 @@ def test_reconfigure_waits_for_the_running_tick(small_checkpoint: Path) -> None:
 def test_every_tunable_is_a_field_and_read_only_ones_are_not_tunable() -> None:
     names = set(ServiceConfig.__dataclass_fields__)
     assert ServiceConfig.RUNTIME_TUNABLE <= names
-    assert not {"model_path", "device", "rate_hz", "inference_threads", "backend", "max_tracks", "global_frame"} & ServiceConfig.RUNTIME_TUNABLE
+    fixed = {"model_path", "device", "rate_hz", "inference_threads", "backend", "max_tracks", "global_frame"}
+    assert not fixed & ServiceConfig.RUNTIME_TUNABLE
     assert ServiceConfig(rate_hz=5).rate_hz == 5.0 and isinstance(ServiceConfig(rate_hz=5).rate_hz, float)
 
 

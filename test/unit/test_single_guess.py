@@ -101,7 +101,7 @@ def test_one_mode_at_the_service_is_the_single_guess(tmp_path) -> None:
     path = tmp_path / "guess.pt"
     save_checkpoint(path, STGNIT(ANCHORED), StgnitConfig(model=ANCHORED))
     results = service_ticks(path)
-    (_, one), (service3, three) = results[1], results[3]
+    (_, one), (_, three) = results[1], results[3]
     assert one.guess_first and three.guess_first and three.ranked
     np.testing.assert_allclose(one.paths[0], three.paths[0], atol=1e-6)
     # The network's own outputs on the same window: mode 0 published is raw mode 1 (the guess), whatever its probability.
