@@ -185,7 +185,7 @@ def _random_checkpoint(path: Path) -> Path:
     torch.manual_seed(0)
     cfg = StgnitConfig()
     save_checkpoint(path, STGNIT(cfg.model), cfg, {"note": "untrained, for the replay test"})
-    return path
+    return with_onnx(path)
 
 
 def test_converted_bag_replays_with_ground_truth(tmp_path: Path, capsys):

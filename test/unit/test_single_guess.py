@@ -12,8 +12,8 @@ from stgnit_ros.core.graph import collate
 from stgnit_ros.core.history import prediction_condition
 from stgnit_ros.core.model import STGNIT, stgnit_loss
 from stgnit_ros.core.ordering import inverse_permutation
-from stgnit_ros.core.predictor import prepare_scene, rank_modes
-from test.conftest import walking_scene
+from stgnit_ros.core.predictor import TwoPassPredictor, prepare_scene, rank_modes
+from test.conftest import walking_scene, with_onnx
 from test.unit.test_network import _batch, predictor_for, service_ticks
 
 
@@ -100,13 +100,13 @@ def test_one_mode_at_the_service_is_the_single_guess(tmp_path) -> None:
     torch.manual_seed(7)
     path = tmp_path / "guess.pt"
     save_checkpoint(path, STGNIT(ANCHORED), StgnitConfig(model=ANCHORED))
-    results = service_ticks(path)
+    results = service_ticks(with_onnx(path))  # the service runs the node's default backend (ONNX Runtime)
     (_, one), (_, three) = results[1], results[3]
     assert one.guess_first and three.guess_first and three.ranked
     np.testing.assert_allclose(one.paths[0], three.paths[0], atol=1e-6)
     # The network's own outputs on the same window: mode 0 published is raw mode 1 (the guess), whatever its probability.
     ok = prediction_condition(three.history)
-    raw, raw_p = raw_outputs(service3.predictor, three.history, ok)
+    raw, raw_p = raw_outputs(TwoPassPredictor.load(path), three.history, ok)  # the torch module of the same checkpoint
     assert (np.argmax(raw_p[:, ok], axis=0) != 1).any()  # somewhere the guess is not the most probable: still first
     np.testing.assert_allclose(one.paths[0], raw[1][:, ok], atol=1e-5)
     np.testing.assert_allclose(one.probabilities[0], raw_p[1, ok], atol=1e-6)
