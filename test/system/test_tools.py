@@ -102,15 +102,16 @@ def test_bench_writes_the_rows_it_prints(small_checkpoint, tmp_path, capsys):
             "--out", str(out), "--details", str(details)]
     assert bench.main(args) == 0
     rows = json.loads(out.read_text())
-    keys = {"model", "n", "map", "threads", "p50_ms", "p99_ms", "peak_rss_mb"}
+    keys = {"model", "n", "map", "threads", "backend", "p50_ms", "p99_ms", "peak_rss_mb", "cpu_p50_ms", "cpu_p99_ms"}
     assert all(set(r) == keys for r in rows)
     # Every model at every size, with and without the map; positive latencies and memory.
     assert {(r["model"], r["n"], r["map"]) for r in rows} == {(m, n, mp) for m in BENCH_MODELS for n in (10, 50) for mp in (False, True)}
-    assert all(0 < r["p50_ms"] <= r["p99_ms"] and r["peak_rss_mb"] > 0 for r in rows)
+    assert all(0 < r["p50_ms"] <= r["p99_ms"] and 0 < r["cpu_p50_ms"] <= r["cpu_p99_ms"] and r["peak_rss_mb"] > 0 for r in rows)
+    assert {r["backend"] for r in rows if r["model"] == "stgnit"} == {"onnxruntime"}  # the node's default backend
     shares = [d["shares"] for d in json.loads(details.read_text())["rows"] if d["model"] == "stgnit" and d["map"]]
     assert all(s["pass2"] > 0 and abs(sum(s.values()) - 1) < 0.05 for s in shares)  # the second pass ran with the map
     printed = capsys.readouterr().out
-    assert "| threads | map | n |" in printed and "goal p99 <= 50 ms at 50 pedestrians" in printed
+    assert "| threads | map | n |" in printed and "goal at 50 pedestrians with the map, 1 thread(s): p99" in printed
 
 
 def test_weight_average_is_what_is_validated_kept_and_resumed(data_root, tmp_path, small_checkpoint):
