@@ -1,23 +1,6 @@
-"""``stgnit-bench`` (the default command): how long the predictor node's timer tick takes.
-
-Latency (the default command)::
-
-    stgnit-bench                                  # 200 ticks per row, every row; prints the table
-    stgnit-bench --ticks 20 --n 50,200 --threads 1  # a quick look
-
-One row = one (model, pedestrians, map, backend threads): a synthetic crowd of
-``n`` walkers (density ``--density``, 10 Hz tracker with whole-step occlusion
-gaps) is fed through the node's own callbacks (``PredictorCallbacks``, real
-``MarkerArray`` / ``OccupancyGrid`` messages) in simulated time, and each timer
-tick is timed end to end: buffers -> both passes -> both output messages built.
-Models: ``stgnit`` (two passes, the node's default settings), ``stgnit_first_pass``
-(``use_obstacles`` off) and ``cvm`` (the constant-velocity baseline, one mode,
-behind the same service). With ``map`` a grid of pillars and walls is sent
-first (the header reports how many occupied cells lie near the first-pass
-paths). Peak RSS is the process's peak resident memory during the row
-(``VmHWM``, reset per row). Writes ``bench-results.json`` (the rows) and
-``bench-details.json`` (the rows plus model-only latency and the share of each
-stage).
+"""The latency rows of ``stgnit-bench`` (the default command; what a row is and how it is timed: the CLI's help,
+:mod:`stgnit_ros.tools.bench`): a synthetic crowd fed through the node's own callbacks, each timer tick timed
+end to end.
 
 The network runs on the node's default backend (``onnxruntime``; ``--backend torch``
 for the checkpoint in torch): with it the process never imports torch, so the peak

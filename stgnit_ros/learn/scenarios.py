@@ -1,12 +1,5 @@
-"""Walkers heading straight at a wall or a column, in a map given to the predictor (``stgnit-scenarios``).
-
-A robot's planner must not be told that people walk through walls. Each
-scenario places pedestrians walking at constant speed towards an obstacle, so
-that constant velocity predicts them through it, and measures the share of
-predicted points (every mode, every future step) at or beyond the obstacle's
-near face (wall) or inside it (column), for STGN-IT with obstacle nodes, its
-network's own second pass without the stop layer ("learned only"), its first
-pass (no obstacle nodes) and constant velocity (CVM).
+"""The wall and column scenarios of ``stgnit-scenarios`` (what they measure: the CLI's help,
+:mod:`stgnit_ros.tools.scenarios`).
 
 Scenes are deterministic (seeded); see :func:`wall_scene` and :func:`column_scene`; :func:`blocked_shares`
 scores a predictor on them.

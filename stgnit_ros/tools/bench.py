@@ -5,7 +5,7 @@ Latency (the default command)::
     stgnit-bench                                  # 200 ticks per row, every row; prints the table
     stgnit-bench --ticks 20 --n 50,200 --threads 1  # a quick look
 
-One row = one (model, pedestrians, map, torch threads): a synthetic crowd of
+One row = one (model, pedestrians, map, backend threads): a synthetic crowd of
 ``n`` walkers (density ``--density``, 10 Hz tracker with whole-step occlusion
 gaps) is fed through the node's own callbacks (``PredictorCallbacks``, real
 ``MarkerArray`` / ``OccupancyGrid`` messages) in simulated time, and each timer
@@ -17,7 +17,9 @@ first (the header reports how many occupied cells lie near the first-pass
 paths). Peak RSS is the process's peak resident memory during the row
 (``VmHWM``, reset per row). Writes ``bench-results.json`` (the rows) and
 ``bench-details.json`` (the rows plus model-only latency and the share of each
-stage).
+stage). The network runs on the node's default backend (``onnxruntime``; ``--backend
+torch`` for the checkpoint in torch); from 500 pedestrians the crowd is a concourse of
+separate groups (a scene each), with the map only.
 
 Edge radius (accuracy and latency)::
 
