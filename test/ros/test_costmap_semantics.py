@@ -21,9 +21,7 @@ import numpy as np
 import pytest
 import yaml
 from nav_msgs.msg import OccupancyGrid
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import Marker, MarkerArray
@@ -31,10 +29,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 from stgnit_ros.core.service import ServiceConfig
 from stgnit_ros.ros.costmap_message import predicted_cost_message
 from stgnit_ros.ros.messages import track_markers_message
-from stgnit_ros.ros.node import PredictorNode
 from stgnit_ros.ros.point_cloud import cloud_points, predicted_points_message
 from test.ros.test_costmap_source import NAV2_SENSOR_QOS, spin_until
 from test.ros.test_messages import CV_PATH, tick_result
+from test.ros.test_node import predictor_and_peer
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 
@@ -133,11 +131,7 @@ def test_the_cost_grid_is_graded_and_never_lethal_in_the_documented_static_layer
 
 def test_predictions_vanish_when_the_node_deactivates(tiny_checkpoint: Path) -> None:
     """Catches: a costmap keeping the last non-empty cloud or grid of a stopped predictor (and RViz its paths)."""
-    predictor = PredictorNode(parameter_overrides=[Parameter("model_path", value=str(tiny_checkpoint))])
-    peer = Node("stgnit_test_vanish", namespace=predictor.get_namespace())
-    executor = SingleThreadedExecutor()
-    executor.add_node(predictor)
-    executor.add_node(peer)
+    predictor, peer, executor = predictor_and_peer(tiny_checkpoint, "stgnit_test_vanish")
     clouds: list[PointCloud2] = []
     grids: list[OccupancyGrid] = []
     paths: list[MarkerArray] = []

@@ -16,15 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2, PointField
 from visualization_msgs.msg import MarkerArray
 
 from stgnit_ros.ros.messages import stamp_to_ns, track_markers_message
-from stgnit_ros.ros.node import PredictorNode
 from stgnit_ros.ros.point_cloud import cloud_points
+from test.ros.test_node import predictor_and_peer
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 
@@ -44,11 +43,7 @@ def spin_until(executor: SingleThreadedExecutor, done: Callable[[], bool], timeo
 
 
 def test_cloud_reaches_a_nav2_style_subscriber_and_follows_live_shaping(tiny_checkpoint: Path) -> None:
-    predictor = PredictorNode(parameter_overrides=[Parameter("model_path", value=str(tiny_checkpoint))])
-    costmap = Node("stgnit_test_costmap", namespace=predictor.get_namespace())
-    executor = SingleThreadedExecutor()
-    executor.add_node(predictor)
-    executor.add_node(costmap)
+    predictor, costmap, executor = predictor_and_peer(tiny_checkpoint, "stgnit_test_costmap")
     clouds: list[PointCloud2] = []
     paths: list[MarkerArray] = []
     costmap.create_subscription(PointCloud2, "predicted_points", clouds.append, NAV2_SENSOR_QOS)

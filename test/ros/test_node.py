@@ -41,6 +41,16 @@ def model_override(checkpoint: Path, **more) -> list[Parameter]:
     return params
 
 
+def predictor_and_peer(checkpoint: Path, peer_name: str) -> tuple[PredictorNode, Node, SingleThreadedExecutor]:
+    """A predictor on ``checkpoint``, a peer node ``peer_name`` in its namespace (topics meet), one executor for both."""
+    predictor = PredictorNode(parameter_overrides=model_override(checkpoint))
+    peer = Node(peer_name, namespace=predictor.get_namespace())
+    executor = SingleThreadedExecutor()
+    executor.add_node(predictor)
+    executor.add_node(peer)
+    return predictor, peer, executor
+
+
 def spin_until(
     executor: SingleThreadedExecutor, done: Callable[[], bool], timeout_s: float, every: Callable[[], None] | None = None
 ) -> bool:

@@ -13,9 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -23,10 +20,10 @@ from stgnit_ros.config import STEP_S, T_PRED
 from stgnit_ros.core.service import PredictionService, ServiceConfig, TrackUpdate
 from stgnit_ros.ros.callbacks import PredictorCallbacks
 from stgnit_ros.ros.messages import track_markers_message
-from stgnit_ros.ros.node import PredictorNode
 from stgnit_ros.ros.path_markers import path_markers_by_source
 from stgnit_ros.ros.point_cloud import cloud_points
 from test.ros.test_costmap_source import NAV2_SENSOR_QOS, spin_until
+from test.ros.test_node import predictor_and_peer
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 
@@ -58,11 +55,7 @@ def drawn(markers: MarkerArray) -> set[tuple[str, int]]:
 def test_two_trackers_with_overlapping_ids_reach_every_output_over_dds(tiny_checkpoint: Path) -> None:
     """Catches: output ids derived from the source id alone (three of six tracks in the cloud, duplicate_output_id
     counting up) and markers named by the bare id (the trackers' people overwrite each other in RViz)."""
-    predictor = PredictorNode(parameter_overrides=[Parameter("model_path", value=str(tiny_checkpoint))])
-    peer = Node("stgnit_test_identity", namespace=predictor.get_namespace())
-    executor = SingleThreadedExecutor()
-    executor.add_node(predictor)
-    executor.add_node(peer)
+    predictor, peer, executor = predictor_and_peer(tiny_checkpoint, "stgnit_test_identity")
     clouds: list[PointCloud2] = []
     paths: list[MarkerArray] = []
     peer.create_subscription(PointCloud2, "predicted_points", clouds.append, NAV2_SENSOR_QOS)

@@ -7,25 +7,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
 from stgnit_ros.ros.input_subscriptions import LOST_TRACKS
 from stgnit_ros.ros.messages import track_markers_message
-from stgnit_ros.ros.node import PredictorNode
-from test.ros.test_node import model_override, spin_until
+from test.ros.test_node import predictor_and_peer, spin_until
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 
 
 def test_messages_lost_before_the_callback_are_counted(small_checkpoint: Path) -> None:
-    predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint))
-    feeder = Node("stgnit_qos_feeder", namespace=predictor.get_namespace())
-    executor = SingleThreadedExecutor()
-    executor.add_node(predictor)
-    executor.add_node(feeder)
+    predictor, feeder, executor = predictor_and_peer(small_checkpoint, "stgnit_qos_feeder")
     pub = feeder.create_publisher(MarkerArray, "tracks", QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
     received = [0]
     original = predictor.callbacks.on_track_update  # every tracks message the callback took, converted

@@ -14,19 +14,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from stgnit_ros.ros import typed_output
 from stgnit_ros.ros.messages import stamp_to_ns, track_markers_message
-from stgnit_ros.ros.node import PredictorNode
 from stgnit_ros.ros.path_markers import path_markers_by_source
 from stgnit_ros.ros.point_cloud import cloud_points
 from test.ros.test_costmap_source import spin_until
 from test.ros.test_messages import CV_PATH, STILL_PATH, tick_result
+from test.ros.test_node import predictor_and_peer
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
 
@@ -69,11 +66,7 @@ def test_typed_output_over_dds_matches_the_markers_of_the_same_tick(tiny_checkpo
     """Catches: the typed message not published, or published with other paths or ids than the markers and the cloud."""
     types = TYPES
     assert types is not None, PROBLEM
-    predictor = PredictorNode(parameter_overrides=[Parameter("model_path", value=str(tiny_checkpoint))])
-    peer = Node("stgnit_test_typed", namespace=predictor.get_namespace())
-    executor = SingleThreadedExecutor()
-    executor.add_node(predictor)
-    executor.add_node(peer)
+    predictor, peer, executor = predictor_and_peer(tiny_checkpoint, "stgnit_test_typed")
     people: list = []
     paths: list[MarkerArray] = []
     clouds: list[PointCloud2] = []
@@ -123,11 +116,7 @@ def test_the_node_runs_without_the_message_package(tiny_checkpoint: Path, monkey
     configures, publishes markers and clouds, warns once and says in /diagnostics why there is no typed output."""
     monkeypatch.setitem(sys.modules, "stgnit_msgs", None)  # import stgnit_msgs raises ImportError
     monkeypatch.setitem(sys.modules, "stgnit_msgs.msg", None)
-    predictor = PredictorNode(parameter_overrides=[Parameter("model_path", value=str(tiny_checkpoint))])
-    peer = Node("stgnit_test_untyped", namespace=predictor.get_namespace())
-    executor = SingleThreadedExecutor()
-    executor.add_node(predictor)
-    executor.add_node(peer)
+    predictor, peer, executor = predictor_and_peer(tiny_checkpoint, "stgnit_test_untyped")
     clouds: list[PointCloud2] = []
     peer.create_subscription(PointCloud2, "predicted_points", clouds.append, 10)
     tracker = peer.create_publisher(MarkerArray, "tracks", 10)
