@@ -43,7 +43,7 @@ setup(
         "console_scripts": [
             "stgnit-train = stgnit_ros.tools.train:main",
             "stgnit-eval = stgnit_ros.tools.evaluate:main",
-            "stgnit-replay = stgnit_ros.bags.replay:main",
+            "stgnit-replay = stgnit_ros.tools.replay:main",
             "stgnit-convert = stgnit_ros.bags.convert:main",
             "stgnit-bench = stgnit_ros.tools.bench:main",
             "stgnit-scenarios = stgnit_ros.tools.scenarios:main",

@@ -62,8 +62,8 @@ class Conversion:
 
 
 def steps_of(positions: np.ndarray, ped_ids: np.ndarray, epoch_ns: int = EPOCH_NS) -> list:
-    """One :class:`~stgnit_ros.bags.io.TrackStep` per step of ``positions`` ``[S, P, 2]`` (empty steps included)."""
-    from stgnit_ros.bags.io import TrackStep
+    """One :class:`~stgnit_ros.bags.topics.TrackStep` per step of ``positions`` ``[S, P, 2]`` (empty steps included)."""
+    from stgnit_ros.bags.topics import TrackStep
 
     obs = observed_mask(positions)
     return [
@@ -143,7 +143,7 @@ def _occlusion_dict(config: OcclusionConfig) -> dict[str, Any]:
 
 def write_conversion(conv: Conversion, out: Path | str, frame_id: str = DEFAULT_FRAME, force: bool = False) -> None:
     """Write the bag (see the module doc); ``force`` replaces an existing bag at ``out``."""
-    from stgnit_ros.bags.io import write_bag
+    from stgnit_ros.bags.write import write_bag
 
     out = Path(out)
     if out.exists():

@@ -9,23 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stgnit_ros.bags.io import (
-    CLOCK_TOPIC,
-    MAP_TOPIC,
-    TF_STATIC_TOPIC,
-    TF_TOPIC,
-    TRACKS_GT_TOPIC,
-    TRACKS_TOPIC,
-    BagError,
-    read_bag,
-    tf_message,
-    write_messages,
-)
-from stgnit_ros.bags.replay import main, replay, summary
+from stgnit_ros.bags.read import BagError, read_bag
+from stgnit_ros.bags.replay import replay
+from stgnit_ros.bags.report import summary
+from stgnit_ros.bags.tf import tf_message
+from stgnit_ros.bags.topics import CLOCK_TOPIC, MAP_TOPIC, TF_STATIC_TOPIC, TF_TOPIC, TRACKS_GT_TOPIC, TRACKS_TOPIC
+from stgnit_ros.bags.write import write_messages
 from stgnit_ros.core.obstacles import OccupancyMap
 from stgnit_ros.core.service import ServiceConfig
 from stgnit_ros.core.transforms import Transform2D
 from stgnit_ros.ros.messages import clock_message, occupancy_grid_message, track_markers_message
+from stgnit_ros.tools.replay import main
 
 REPO = Path(__file__).resolve().parents[2]
 S = 1_000_000_000

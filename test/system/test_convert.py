@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from stgnit_ros.bags.convert import EPOCH_NS, STEP_NS, main
-from stgnit_ros.bags.io import CLOCK_TOPIC, MAP_TOPIC, TRACKS_GT_TOPIC, bag_grid, read_bag, track_steps
+from stgnit_ros.bags.read import bag_grid, read_bag, track_steps
+from stgnit_ros.bags.topics import CLOCK_TOPIC, MAP_TOPIC, TRACKS_GT_TOPIC
 from test.conftest import with_onnx
 from test.unit.test_stcrowd import SEQ1, WALL_X, WALL_Y, make_stcrowd_fixture
 
@@ -190,7 +191,7 @@ def _random_checkpoint(path: Path) -> Path:
 
 def test_converted_bag_replays_with_ground_truth(tmp_path: Path, capsys):
     pytest.importorskip("jupedsim", reason="the simulator (requirements-sim.txt) is not installed")
-    replay = pytest.importorskip("stgnit_ros.bags.replay", reason="stgnit-replay is not there yet")
+    replay = pytest.importorskip("stgnit_ros.tools.replay", reason="stgnit-replay is not there yet")
     bag_path = tmp_path / "sim"
     assert main(["simulate", "--layout", "columns", "--sim-seed", "2", "--duration", "16", "--out", str(bag_path)]) == 0
     capsys.readouterr()

@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stgnit_ros.bags.io import TrackStep, write_bag
 from stgnit_ros.bags.replay import replay
+from stgnit_ros.bags.topics import TrackStep
+from stgnit_ros.bags.write import write_bag
 from stgnit_ros.core.service import ServiceConfig
 
 STEP_NS = 400_000_000

@@ -12,19 +12,12 @@ import yaml
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from stgnit_ros.bags.io import (
-    CLOCK_TOPIC,
-    MAP_TOPIC,
-    TRACKS_GT_TOPIC,
-    TRACKS_TOPIC,
-    TrackStep,
-    bag_grid,
-    read_bag,
-    track_steps,
-    write_bag,
-    write_messages,
-)
-from stgnit_ros.bags.replay import CVM3_ANGLE_DEG, main, replay, score, summary
+from stgnit_ros.bags.read import bag_grid, read_bag, track_steps
+from stgnit_ros.bags.replay import replay
+from stgnit_ros.bags.report import summary
+from stgnit_ros.bags.scoring import CVM3_ANGLE_DEG, score
+from stgnit_ros.bags.topics import CLOCK_TOPIC, MAP_TOPIC, TRACKS_GT_TOPIC, TRACKS_TOPIC, TrackStep
+from stgnit_ros.bags.write import write_bag, write_messages
 from stgnit_ros.config import ObstacleConfig
 from stgnit_ros.core.metrics import min_ade_fde
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
@@ -33,6 +26,7 @@ from stgnit_ros.core.service import ServiceConfig
 from stgnit_ros.ros.messages import clock_message, stamp_to_ns, track_markers_message
 from stgnit_ros.ros.path_markers import path_markers_to_arrays
 from stgnit_ros.ros.point_cloud import cloud_points
+from stgnit_ros.tools.replay import main
 
 REPO = Path(__file__).resolve().parents[2]
 STEP = 400_000_000

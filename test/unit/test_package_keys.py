@@ -87,7 +87,7 @@ def test_every_module_the_package_imports_has_a_declared_key() -> None:
 
 
 def test_the_import_scan_sees_unconditional_and_optional_imports() -> None:
-    """The scan itself: rosbags (bags/io.py) is found; tf2_ros, imported in a try/except ImportError, is optional."""
+    """The scan itself: rosbags (bags/read.py, bags/write.py) is found; tf2_ros, imported in a try/except ImportError, is optional."""
     found = third_party_imports()
     assert "rosbags" in found and "torch" in found and "rclpy" in found
     assert "tf2_ros" not in found
