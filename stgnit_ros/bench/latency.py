@@ -27,8 +27,9 @@ from stgnit_ros.bench.crowd import Crowd, cells_near, crowd_map
 from stgnit_ros.bench.cvm import CVMPredictor
 from stgnit_ros.bench.machine import machine_header, peak_rss_mb, reset_peak_rss
 from stgnit_ros.config import STEP_S, ModelConfig, StgnitConfig
+from stgnit_ros.core.heap import freeze_startup_heap
 from stgnit_ros.core.predictor import save_checkpoint
-from stgnit_ros.core.service import PredictionService, ServiceConfig, freeze_startup_heap
+from stgnit_ros.core.service import PredictionService, ServiceConfig
 
 MODELS = ("stgnit", "stgnit_first_pass", "cvm")
 STAGES = ("buffers", "graph", "dbscan", "pass1", "obstacles", "pass2", "messages")

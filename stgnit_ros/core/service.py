@@ -26,12 +26,12 @@ Modules: ``service_config`` (the parameters), ``tracks`` (input and buffers),
 ``track_store`` (admission, eviction, jump checks), ``alignment`` (time),
 ``frames`` (global frame), ``maps`` (the map), ``health`` (counters and
 diagnostics), ``scenes`` (spatial groups), ``fallback`` (paths for tracks the
-model does not predict), this one (the service and its tick).
+model does not predict), ``heap`` (the start-up heap out of the garbage
+collector's full collections), this one (the service and its tick).
 """
 
 from __future__ import annotations
 
-import gc
 import logging
 import threading
 import time
@@ -46,6 +46,7 @@ from stgnit_ros.core.alignment import TickClock, align_paths
 from stgnit_ros.core.fallback import STATIONARY, fallback_paths
 from stgnit_ros.core.frames import to_global_frame
 from stgnit_ros.core.health import LATENCY_WINDOW, Counters, Health, LogFn, assemble_health, python_log
+from stgnit_ros.core.heap import freeze_startup_heap
 from stgnit_ros.core.history import complete_condition, observed_mask
 from stgnit_ros.core.inference import BackendUnavailable
 from stgnit_ros.core.maps import MapStore, PreparedMap
@@ -62,20 +63,8 @@ from stgnit_ros.core.transforms import FrameLookup
 
 __all__ = [
     "ALL_NAMESPACES", "MAX_COORDINATE_M", "MAX_TRACK_ID", "BadMessage", "Health", "LogFn", "PredictionService",
-    "PreparedMap", "ServiceConfig", "TickResult", "TrackUpdate", "freeze_startup_heap", "step_ns",
+    "PreparedMap", "ServiceConfig", "TickResult", "TrackUpdate", "step_ns",
 ]
-
-
-def freeze_startup_heap() -> None:
-    """Take what exists now (torch, the model, rclpy) out of the garbage collector's full collections.
-
-    A full (generation 2) collection walks every tracked object: with torch and
-    rclpy loaded that is over 200 000 objects and about 120 ms on a 2-core
-    machine, every few hundred ticks: a p99 of 120 ms for a 5 ms tick
-    (``stgnit-bench``). After ``gc.freeze()`` it walks only what was made later.
-    """
-    gc.collect()
-    gc.freeze()
 
 
 class PredictionService:
