@@ -39,6 +39,7 @@ class Manager:
         return self._call(self.change, ChangeState.Request(transition=Transition(id=transition_id))).success
 
 
+@pytest.mark.slow  # seconds of training / export / DDS: `make test` runs it, `make test-fast` does not
 def test_lifecycle_transitions_over_dds(small_checkpoint: Path) -> None:
     predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint) + [Parameter("autostart", value=False)])
     harness = Harness(predictor)

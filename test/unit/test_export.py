@@ -79,6 +79,7 @@ def _compare(a, b, what: str) -> None:
     np.testing.assert_allclose(a.obstacles, b.obstacles, atol=1e-5, rtol=0, err_msg=what)
 
 
+@pytest.mark.slow  # seconds of training / export / DDS: `make test` runs it, `make test-fast` does not
 def test_onnx_runtime_equals_torch_on_random_scenes(exported: tuple[Path, str]) -> None:
     path, variant = exported
     torch_pred = TwoPassPredictor.load(path, backend="torch", threads=1)

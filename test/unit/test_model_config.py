@@ -49,6 +49,7 @@ def test_variants_run(config):
         assert (logits == 0).all()  # unranked: uniform probabilities
 
 
+@pytest.mark.slow  # seconds of training / export / DDS: `make test` runs it, `make test-fast` does not
 def test_a_few_training_steps_lower_the_loss():
     torch.manual_seed(0)
     model = STGNIT(ModelConfig())

@@ -418,6 +418,7 @@ def _train(frozen: bool, train: list, test: GraphBatch, steps: int = 60, seed: i
     return stgnit_loss(pred, logits, test, 0.0)[1]["ade"]
 
 
+@pytest.mark.slow  # seconds of training / export / DDS: `make test` runs it, `make test-fast` does not
 def test_full_training_beats_a_decoder_only_run() -> None:
     train, test = interacting_scenes(64, seed=100), collate(interacting_scenes(32, seed=1000))
     full = _train(False, train, test)
