@@ -87,7 +87,7 @@ def predicted_points(result: TickResult, config: ServiceConfig | None = None) ->
         np.repeat(np.where(fb_source == SOURCE_FALLBACK_STATIONARY, np.maximum(inflation, fb_radius), inflation), steps),
     ])
     ringed = np.flatnonzero(radius > 0)
-    out = np.empty(model.size + fb.size + len(ringed) * RING_POINTS, dtype=POINT_DTYPE)  # (np.concatenate would repack the fields)
+    out = np.zeros(model.size + fb.size + len(ringed) * RING_POINTS, dtype=POINT_DTYPE)  # zeroed padding: reproducible bytes
     centres = out[: model.size + fb.size]
     centres[: model.size], centres[model.size :] = model.reshape(-1), fb.reshape(-1)
     if len(ringed):
