@@ -1,6 +1,6 @@
 """Score a replay's published predictions against the bag's ``/tracks_gt``, beside simple baselines.
 
-Per ``../shared/protocol.md``: a prediction is scored only if all 12 future
+As ``docs/conditions.md`` defines it (live tracks): a prediction is scored only if all 12 future
 steps of its track are in ``/tracks_gt`` (same format as ``/tracks``);
 minADE_K / minFDE_K with K = min(3, num_modes). The same scored predictions
 (same tracks, same ticks, the histories the node gave the model) are also

@@ -49,7 +49,7 @@ def jittered(w: Window, sigma: float = JITTER_SIGMA) -> Window:
 
 
 def condition_windows(rec: Any, cond: str) -> list[Window]:
-    """Every window of recording ``rec`` under condition ``cond`` (``shared/protocol.md``'s three, or
+    """Every window of recording ``rec`` under condition ``cond`` (the three of ``docs/conditions.md``, or
     :data:`JITTER_CONDITION`: the ``p`` windows with their histories jittered)."""
     if cond == JITTER_CONDITION:
         return [jittered(w) for w in windows(rec, "p")]

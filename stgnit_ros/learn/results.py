@@ -96,7 +96,7 @@ def reliability_table(tallies: dict[str, SceneTally]) -> dict[str, dict[str, lis
     return out
 
 
-#: Goals of STGN-IT v2 (issue 9): five-scene averages against baselines of the same run.
+#: Goals of STGN-IT v2: five-scene averages against baselines of the same run.
 CVM3_RATIO_GOAL = 0.80  # minADE_3 and minFDE_3 <= this x CVM-3's, in f, p and p-c
 PC_OVER_F_GOAL = 1.10  # p-c minADE_3 <= this x f's
 TOP1_OVER_CV_GOAL = 0.95  # ADE_1 and FDE_1 of the top-ranked mode <= this x constant velocity's
@@ -186,7 +186,7 @@ def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
     lines = ["# STGN-IT on ETH/UCY (leave-one-scene-out)", ""]
     lines.append(
         "minADE_3/minFDE_3 in metres (pedestrians scored); avg = plain mean of the five scenes. "
-        "Conditions per `shared/protocol.md`: `f` complete histories, `p` observed at t0 and 3+ of 8 steps, "
+        "Conditions per `docs/conditions.md`: `f` complete histories, `p` observed at t0 and 3+ of 8 steps, "
         "`p-c` as `p` after the hash removal of 10 % of observations. One STGN-IT model per test scene, "
         "trained in pad mode, serves all three conditions."
     )
