@@ -77,7 +77,7 @@ MAP_DISCARDED = "map_discarded_at_deactivate"
 
 
 class StartupError(RuntimeError):
-    """The node cannot start (kept for callers; a failed autostart configure no longer raises it: the node stays
+    """The node cannot start (for callers; a failed autostart configure does not raise it: the node stays
     unconfigured and reports why)."""
 
 
