@@ -375,8 +375,10 @@ def measure_clone(repo: Path) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         dst = Path(tmp) / "clone"
         subprocess.run(["git", "clone", "--quiet", "--no-local", str(repo), str(dst)], check=True)
+        shallow = Path(tmp) / "shallow"
+        subprocess.run(["git", "clone", "--quiet", "--depth", "1", f"file://{repo}", str(shallow)], check=True)
         return {"commit": head.stdout.strip(), "git_kib": du(dst / ".git"), "checkout_kib": du(dst, "--exclude=.git"),
-                "total_kib": du(dst)}
+                "total_kib": du(dst), "shallow_total_kib": du(shallow)}
 
 
 def block_clone_size(repo: Path) -> list[str]:
@@ -385,8 +387,8 @@ def block_clone_size(repo: Path) -> list[str]:
         f"A fresh `git clone` is {c['total_kib'] / 1024:.0f} MB: {c['git_kib'] / 1024:.0f} MB of history "
         f"(`.git`, most of it training checkpoints committed before the policy in `checkpoints/README.md`) and "
         f"{c['checkout_kib'] / 1024:.0f} MB of files (measured at commit {c['commit']}: `{CLONE}`, "
-        "`scripts/sync_readme_tables.py --measure-clone`; "
-        "`git clone --depth 1` fetches only the files).",
+        "`scripts/sync_readme_tables.py --measure-clone`). "
+        f"`git clone --depth 1`, without the history, is {c['shallow_total_kib'] / 1024:.0f} MB.",
     ]
 
 
