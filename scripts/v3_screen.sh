@@ -16,6 +16,8 @@ declare -A ARMS=(
   [H_agent_jitter]="--set model.agent_frame=true --set train.augment_jitter=0.05"
   [H_agent_jitter2]="--set model.agent_frame=true --set train.augment_jitter=0.02"
   [I_both_720]="--set model.anchors=true --set model.agent_frame=true"  # with EPOCHS=6: twice the steps
+  [J_v2_720]=""  # with EPOCHS=6
+  [K_agent_720]="--set model.agent_frame=true"  # with EPOCHS=6
 )
 SEEDS=${SEEDS:-"0 1"}
 for arm in "$@"; do
