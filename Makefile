@@ -59,7 +59,7 @@ lint: setup
 eval: setup
 	$(VENV)/bin/stgnit-eval --data-root $(DATA) --out $(OUT)/eval
 
-# Latency of the node's timer tick (issue 5): prints the table, writes bench-results.json and bench-details.json.
+# Latency of the node's timer tick: prints the table, writes bench-results.json and bench-details.json.
 BENCH_ARGS ?=
 bench: setup
 	$(VENV)/bin/stgnit-bench --out bench-results.json --details bench-details.json $(BENCH_ARGS)

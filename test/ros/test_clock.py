@@ -1,4 +1,4 @@
-"""/diagnostics keeps reporting on wall time when the sim clock is missing or stops (issue 11 item 3), over real DDS."""
+"""/diagnostics keeps reporting on wall time when the sim clock is missing or stops, over real DDS."""
 
 from __future__ import annotations
 

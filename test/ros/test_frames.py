@@ -109,7 +109,7 @@ def test_obstacle_nodes_through_a_transform_equal_those_of_the_moved_grid() -> N
 # --- the robot ----------------------------------------------------------------------------------------------------------------------
 
 def test_one_array_with_a_marker_in_odom_keeps_the_map_tracks(tiny_checkpoint: Path) -> None:
-    """Issue 11 item 6: the first marker in ``odom``, the rest in ``map``, no transform source: the 3 map tracks are
+    """The first marker in ``odom``, the rest in ``map``, no transform source: the 3 map tracks are
     predicted, the odom one is counted (``frame_not_global``) and the warning names both frames."""
     cb, log = callbacks(tiny_checkpoint)
     for k in range(4):

@@ -1,4 +1,4 @@
-"""The tracks subscription's QoS and the messages lost before its callback (issue 11 item 2, node side), over real DDS."""
+"""The tracks subscription's QoS and the messages lost before its callback (node side), over real DDS."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""What a careless or hostile robot stack does to the service (issue 11 items 1, 2, 4, 5): lagging stamps, floods of
+"""What a careless or hostile robot stack does to the service: lagging stamps, floods of
 junk tracks, glitch markers and impossible jumps, big and re-published maps, late ticks.
 
 Each test drives the service the way the robot does (the node's callbacks with real MarkerArrays, or the service API
@@ -65,7 +65,7 @@ def run(cb: PredictorCallbacks, seconds: float, lag_ns: int = 0, extra=None, sta
 
 @pytest.mark.parametrize("lag_s", [0.6, 1.0, 2.0])
 def test_a_lagging_tracker_is_predicted_within_the_tolerance(tiny_checkpoint: Path, lag_s: float) -> None:
-    """Issue 11 item 1 (was 0 of 6 predicted at -0.6, -1.0, -2.0 s): with max_latency_s = 2.5, all 6 walkers are predicted
+    """A lagging tracker (before the fix: 0 of 6 predicted at -0.6, -1.0, -2.0 s): with max_latency_s = 2.5, all 6 walkers are predicted
     in every tick once 3 steps of their history are in; t0 is moved back by whole steps, the stamps stay 0.4 s apart;
     input_lag_ms shows the lag and nothing is dropped or warned."""
     cb, log = make(tiny_checkpoint, max_latency_s=2.5)
@@ -169,7 +169,7 @@ def junk_flood(service: PredictionService, per_message: int, fresh: bool, namesp
 ])
 def test_a_flood_of_junk_does_not_evict_the_walkers(tiny_checkpoint: Path, per_message: int, fresh: bool, namespace: str,
                                                     junk_first: bool) -> None:
-    """Issue 11 item 2 (the walkers were in 0 of 74 outputs): the 6 walkers are predicted in every output once their
+    """A flood (before the fix, the walkers were in 0 of 74 outputs): the 6 walkers are predicted in every output once their
     history fills; the junk is counted (evicted / refused); the model sees at most max_predicted_tracks tracks a tick."""
     cb, log = make(tiny_checkpoint, max_tracks=500, max_predicted_tracks=100)
     service = cb.service
@@ -226,7 +226,7 @@ def by_id(result: TickResult, ids: np.ndarray) -> np.ndarray:
 
 
 def test_a_glitch_marker_far_away_does_not_change_the_others(small_checkpoint: Path) -> None:
-    """Issue 11 item 4 (one marker at 9.9e6 m raised the others' median endpoint error 0.22 -> 0.49 m): the others'
+    """A far-off marker (before the fix, one marker at 9.9e6 m raised the others' median endpoint error 0.22 -> 0.49 m): the others'
     predictions with the glitch equal those without it (1e-6 m); it is predicted as a scene of its own."""
     hist, _ = walking_scene(6, seed=5)
     ids = np.arange(6)
@@ -285,7 +285,7 @@ def test_impossible_jumps_are_rejected_and_a_moved_track_restarts(small_checkpoi
 # --- 5. maps and late ticks -----------------------------------------------------------------------------------------------------------
 
 def test_an_identical_map_is_skipped_and_conversion_is_split(tiny_checkpoint: Path) -> None:
-    """Issue 11 item 5: a grid re-published unchanged (map_server re-latching, 1-10 Hz) is not converted again (counted
+    """a grid re-published unchanged (map_server re-latching, 1-10 Hz) is not converted again (counted
     map_unchanged); prepare_map changes nothing (it runs off the timer's thread), install_map makes it current."""
     cb, _ = make(tiny_checkpoint)
     service = cb.service

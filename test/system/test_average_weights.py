@@ -56,7 +56,7 @@ def test_checkpoints_of_other_architectures_are_refused(tmp_path: Path) -> None:
 
 
 def test_a_checkpoint_written_before_an_option_existed_averages_with_one_that_has_its_default(tmp_path: Path) -> None:
-    """Round-4 checkpoints have no ``obstacle_loss_*`` keys (added in round 7, default off); a later checkpoint of
+    """Older checkpoints have no ``obstacle_loss_*`` keys (added later, default off); a later checkpoint of
     the same network has them at their defaults: the same model config, so they average. Set to another value,
     the key still makes the configs differ. (The old checkpoint is the shipped one with those keys removed.)"""
     avg = _module()

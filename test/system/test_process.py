@@ -1,4 +1,4 @@
-"""The predictor as a process and in a shared graph (issue 11 item 7): a double SIGINT exits cleanly,
+"""The predictor as a process and in a shared graph: a double SIGINT exits cleanly,
 a second node with the same name is warned about."""
 
 from __future__ import annotations

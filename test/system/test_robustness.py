@@ -299,7 +299,7 @@ def test_tracks_of_the_message_are_not_evicted_for_its_new_ones(tiny_checkpoint:
     np.testing.assert_allclose(result.history[-4:, np.argsort(result.scene_ids)], hist[:4, :3])
 
 
-# --- the tests' own robustness (issue 11 item 8) -------------------------------------------------------------------------------------
+# --- the tests' own robustness -------------------------------------------------------------------------------------
 
 def test_concurrent_runs_get_distinct_ros_domain_ids(tmp_path: Path) -> None:
     """Runs on one host reserve their ROS domain id with a lock: while this process holds all ids but one, another

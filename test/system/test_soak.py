@@ -155,7 +155,7 @@ HOSTILE_MINUTES = float(__import__("os").environ.get("SOAK_HOSTILE_MINUTES", "2"
 
 
 def test_soak_a_hostile_stack(tiny_checkpoint: Path, record_property) -> None:
-    """Everything of issue 11 at once, for 2 simulated minutes: 6 walkers from a tracker lagging 1.0 s (10 Hz), a junk
+    """Every stack fault at once, for 2 simulated minutes: 6 walkers from a tracker lagging 1.0 s (10 Hz), a junk
     source of 300 fresh ids per message at 30 Hz (namespace ``junk``), a glitch marker at 9.9e6 m, a second tracker in
     ``odom`` with no transform source, one walker's id jumping 80 m every 10 s, and the map re-published unchanged at 1 Hz.
     The walkers are predicted in every output once their history filled, everything else is counted, memory stays flat."""

@@ -1,4 +1,4 @@
-"""STGN-IT v2 (issue 9): compensation and channelled adjacency against hand-computed tiny cases, the node
+"""STGN-IT: compensation and channelled adjacency against hand-computed tiny cases, the node
 order, ranked modes, the ablation switches, gradients to every module, and training through the graph."""
 
 from __future__ import annotations

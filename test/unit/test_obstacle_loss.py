@@ -1,4 +1,4 @@
-"""Obstacles that are learnt (issue 9): the training penalty on predicted points that come within a clearance
+"""Obstacles that are learnt: the training penalty on predicted points that come within a clearance
 of a static obstacle node (``core.model.obstacle_penetration``), and simulated windows as the sensor sees them."""
 
 from __future__ import annotations

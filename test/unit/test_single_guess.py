@@ -1,4 +1,4 @@
-"""The single guess (issue 9, top mode): one of the K modes (``guess_mode``) also trained with its own ADE on
+"""The single guess (top mode): one of the K modes (``guess_mode``) also trained with its own ADE on
 every pedestrian, published first, the other modes after it by probability."""
 
 from __future__ import annotations
