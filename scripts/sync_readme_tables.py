@@ -181,7 +181,7 @@ def block_demo_replay(repo: Path) -> list[str]:
 def bench_header(repo: Path, rel: str) -> dict[str, str]:
     out = {}
     for line in (repo / rel).read_text().splitlines():
-        for key in ("machine", "date"):
+        for key in ("machine", "date", "load average (1, 5, 15 min)"):
             if line.startswith(key + ": "):
                 out[key] = line[len(key) + 2 :].strip()
     return out
@@ -199,10 +199,12 @@ def block_speed(repo: Path, results: str = BENCH, log: str = BENCH_LOG) -> list[
         r = by.get((model, n, mp, th))
         return f"{r['p50_ms']:.1f} / {r['p99_ms']:.1f}" if r else "-"
 
+    load = head.get("load average (1, 5, 15 min)", "?")
+    busy = " Other processes competed for the CPU (marked BUSY in the log): pessimistic figures." if "BUSY" in load else ""
     lines = [
-        source_line(results, log) + f" `make bench` on {head.get('machine', '?')}, {head.get('date', '?')}; "
-        "one timer tick end to end (both passes, both output messages; the network on ONNX Runtime, the default backend), "
-        "p50 / p99 ms; from 500 pedestrians on a concourse of separate groups. A busy shared machine: see docs/speed.md.",
+        source_line(results, log) + f" `make bench` on {head.get('machine', '?')}, {head.get('date', '?')}, load average "
+        f"{load.split(' on ')[0]}; one timer tick end to end (both passes, both output messages; the network on ONNX Runtime, "
+        f"the default backend), p50 / p99 ms; from 500 pedestrians on a concourse of separate groups.{busy}",
         "",
         "| pedestrians | map | STGN-IT, 1 thread | STGN-IT, 2 threads | first pass only, 1 thread | CVM, 1 thread | peak RSS MB |",
         "|---|---|---|---|---|---|---|",
