@@ -22,6 +22,7 @@ def clock_value(d) -> str:
     return next((kv.value for kv in d.status[0].values if kv.key == "clock"), "")
 
 
+@pytest.mark.slow  # seconds of waiting on DDS and clocks: `make test` runs it, `make test-fast` does not
 def test_no_clock_then_a_stalled_clock_are_reported(small_checkpoint: Path) -> None:
     predictor = PredictorNode(parameter_overrides=model_override(small_checkpoint) + [Parameter("use_sim_time", value=True)])
     harness = Harness(predictor)

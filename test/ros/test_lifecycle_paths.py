@@ -109,6 +109,7 @@ def test_shutdown_from_inactive(small_checkpoint: Path) -> None:
         harness.close()
 
 
+@pytest.mark.slow  # seconds of waiting on DDS and clocks: `make test` runs it, `make test-fast` does not
 @pytest.mark.parametrize("failure", ["missing_model", "num_modes_over_the_model"])
 def test_a_successful_configure_after_a_failed_one(small_checkpoint: Path, tmp_path: Path, failure: str) -> None:
     """Catches a failed configure that leaves something behind which makes the next attempt fail or report stale
@@ -145,6 +146,7 @@ def test_a_successful_configure_after_a_failed_one(small_checkpoint: Path, tmp_p
         harness.close()
 
 
+@pytest.mark.slow  # seconds of waiting on DDS and clocks: `make test` runs it, `make test-fast` does not
 def test_tracks_arriving_while_inactive_are_not_predicted(small_checkpoint: Path) -> None:
     """Catches a node that takes in or predicts tracks while inactive (subscribed or ticking before activate, or
     after deactivate) and only withholds the output: a listener beside it receives the tracker's messages all the while
