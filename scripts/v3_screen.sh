@@ -18,6 +18,7 @@ declare -A ARMS=(
   [I_both_720]="--set model.anchors=true --set model.agent_frame=true"  # with EPOCHS=6: twice the steps
   [J_v2_720]=""  # with EPOCHS=6
   [K_agent_720]="--set model.agent_frame=true"  # with EPOCHS=6
+  [L_agent_radius]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0"  # edge radius in every scene
 )
 SEEDS=${SEEDS:-"0 1"}
 for arm in "$@"; do

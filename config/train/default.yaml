@@ -1,5 +1,6 @@
 # The default model, stgnit_ros/weights/stgnit_all.pt (the node's model_path when empty): trained on every ETH/UCY
-# recording and the simulated training scenes.
+# recording and the simulated training scenes. The v3 network: each pedestrian in its own frame (agent_frame), the
+# edge radii in every scene (edge_radius_min_pedestrians: 0), from scratch in one stage.
 #
 #   stgnit-train --config config/train/default.yaml --out runs/stgnit_all
 #
@@ -42,8 +43,8 @@ model:
   velocity_prior: true
   edge_radius: 4.0
   obstacle_edge_radius: 2.0
-  edge_radius_min_pedestrians: 24
-  agent_frame: false
+  edge_radius_min_pedestrians: 0
+  agent_frame: true
   agent_scale: 0.5
   anchors: false
   anchor_angle_deg: 16.0
@@ -85,11 +86,4 @@ train:
   ema_decay: 0.0
 stages:
   - dataset: eth_ucy+sim
-    train: {max_minutes: 56}
-  - dataset: eth_ucy+sim
-    train: {max_minutes: 10}
-  - dataset: eth_ucy+sim
-    train: {max_minutes: 10, ema_decay: 0.998}
-  - dataset: eth_ucy+sim
-    processes: 2
-    train: {max_minutes: 55, ema_decay: 0.998, sim_sensor_view: true}
+    train: {max_minutes: 25, ema_decay: 0.998, sim_sensor_view: true, max_steps_per_epoch: 400}
