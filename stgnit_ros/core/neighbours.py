@@ -63,13 +63,13 @@ def neighbour_slots(pairs: np.ndarray, b: int, n: int) -> Neighbours:
     return Neighbours(edge_slot, sender, edge_slot < p)
 
 
-def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Euclidean distances of the rows of ``a`` and ``b`` (same shape ``[..., D]``), in their dtype."""
     diff = a - b
     return np.sqrt((diff * diff).sum(axis=-1))
 
 
-def _cell_pairs(start_a: np.ndarray, count_a: np.ndarray, start_b: np.ndarray, count_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def cell_pairs(start_a: np.ndarray, count_a: np.ndarray, start_b: np.ndarray, count_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Every (index in a, index in b) of the cell pairs ``q``: ``start_a[q] + u`` x ``start_b[q] + v``."""
     tot = count_a * count_b
     total = int(tot.sum())
@@ -133,7 +133,7 @@ class GridIndex:
                 if len(hit) == 0:
                     continue
                 cell = found[hit]
-                ia, iq = _cell_pairs(self._start[cell], self._count[cell], hit, np.ones(len(hit), dtype=np.int64))
+                ia, iq = cell_pairs(self._start[cell], self._count[cell], hit, np.ones(len(hit), dtype=np.int64))
                 out_i.append(ia)
                 out_q.append(iq)
         if not out_i:
@@ -141,7 +141,7 @@ class GridIndex:
             return empty, empty, np.zeros(0, dtype=points.dtype)
         ia, iq = np.concatenate(out_i), np.concatenate(out_q)
         idx = self._order[ia]
-        dist = _distances(self.points[idx].astype(points.dtype, copy=False), points[iq])
+        dist = distances(self.points[idx].astype(points.dtype, copy=False), points[iq])
         keep = dist <= radius
         return idx[keep], iq[keep], dist[keep]
 
@@ -159,7 +159,7 @@ def pairs_within(points: np.ndarray, radius: float, groups: np.ndarray | None = 
         return np.zeros((0, 2), dtype=np.int64)
     if n <= _BRUTE_FORCE_POINTS or radius <= 0:
         i, j = np.triu_indices(n, 1)
-        keep = _distances(points[i], points[j]) <= radius
+        keep = distances(points[i], points[j]) <= radius
         if groups is not None:
             keep &= groups[i] == groups[j]
         return np.stack([i[keep], j[keep]], axis=1).astype(np.int64)
@@ -185,14 +185,14 @@ def pairs_within(points: np.ndarray, radius: float, groups: np.ndarray | None = 
         if len(a) == 0:
             continue
         bcell = pos[a]
-        ia, ib = _cell_pairs(start[a], count[a], start[bcell], count[bcell])
+        ia, ib = cell_pairs(start[a], count[a], start[bcell], count[bcell])
         if dx == 0 and dy == 0:
             keep = ia < ib
             ia, ib = ia[keep], ib[keep]
         out_i.append(order[ia])
         out_j.append(order[ib])
     i, j = np.concatenate(out_i), np.concatenate(out_j)
-    keep = _distances(points[i], points[j]) <= radius
+    keep = distances(points[i], points[j]) <= radius
     i, j = i[keep], j[keep]
     lo_ij, hi_ij = np.minimum(i, j), np.maximum(i, j)
     srt = np.lexsort((hi_ij, lo_ij))
