@@ -1,11 +1,11 @@
 """The node's settings over the checkpoint's: which node parameters set which fields of the model's config, and
 where the two differ.
 
-A checkpoint stores the settings its model was trained with (``StgnitConfig``). Seven of them are node
+A checkpoint stores the settings its model was trained with (``StgnitConfig``). Eight of them are node
 parameters as well (:data:`NODE_OVER_CHECKPOINT`, each under the same name where the model's config allows): the
 node's value is used (to trade accuracy for speed, or to run without the map) and every difference from the
 checkpoint is reported (:func:`differences`): the service logs them at start and names the checkpoint's value
-when a reconfigure sets one. The checkpoint's other settings (sizes, cell size, stop layer, the ordering's
+when a reconfigure sets one. The checkpoint's other settings (sizes, cell size, the ordering's
 ``ad`` / ``fd``) are the model's alone; ``occupied_threshold`` and ``num_modes`` (published modes, at most the
 model's) are the node's alone.
 """
@@ -24,6 +24,7 @@ NODE_OVER_CHECKPOINT: dict[str, tuple[str, str]] = {
     "obstacle_distance": ("obstacles", "obstacle_distance"),
     "max_obstacle_nodes": ("obstacles", "max_obstacle_nodes"),
     "use_clustering": ("ordering", "enabled"),
+    "stop_at_obstacles": ("obstacles", "stop_at_obstacles"),
     "edge_radius": ("model", "edge_radius"),
     "obstacle_edge_radius": ("model", "obstacle_edge_radius"),
     "edge_radius_min_tracks": ("model", "edge_radius_min_pedestrians"),
@@ -38,6 +39,7 @@ def node_settings(config: ServiceConfig) -> dict[str, Any]:
         "obstacle_distance": config.obstacle_distance,
         "max_obstacle_nodes": config.max_obstacle_nodes,
         "use_clustering": config.use_clustering,
+        "stop_at_obstacles": config.stop_at_obstacles,
         "edge_radius": limits["edge_radius"],
         "obstacle_edge_radius": limits["obstacle_edge_radius"],
         "edge_radius_min_tracks": limits["edge_radius_min_pedestrians"],

@@ -29,6 +29,7 @@ from stgnit_ros.ros.messages import occupancy_grid_message
 from stgnit_ros.ros.node import PredictorNode
 from stgnit_ros.ros.point_cloud import cloud_points
 from stgnit_ros.ros.predicted_tracks import SOURCE_MODEL
+from stgnit_ros.weights import weights_dir
 from test.ros.test_node import model_override
 
 pytestmark = pytest.mark.usefixtures("rclpy_context")
@@ -64,13 +65,15 @@ class Scene:
     wall_value: int = 100
     #: ``(away from the wall, ahead)`` offsets (m) of each walker instead of the file of ``walkers``.
     offsets: tuple[tuple[float, float], ...] | None = None
+    #: m/s of every walker towards the wall (+x), on top of ``speed`` along it.
+    approach: float = 0.0
 
     def positions(self, t_s: float) -> np.ndarray:
         if self.offsets is not None:
             away, ahead = np.asarray(self.offsets, dtype=float).T
         else:
             away, ahead = np.zeros(self.walkers), -self.spacing * np.arange(self.walkers, dtype=float)
-        return np.stack([WALL_X - 0.6 - away, -3.0 + self.speed * t_s + ahead], axis=1)
+        return np.stack([WALL_X - 0.6 - away + self.approach * t_s, -3.0 + self.speed * t_s + ahead], axis=1)
 
 
 def wall_message(value: int) -> Any:
@@ -129,6 +132,9 @@ class Row:
     effect: Callable[[Run, Run], None]
     scene: Scene = field(default_factory=Scene)
     start: dict[str, Any] = field(default_factory=dict)
+    #: Run both nodes on the shipped default model instead of the random tiny one (a row whose effect needs paths that
+    #: follow the walkers).
+    shipped_model: bool = False
 
 
 class Run:
@@ -229,6 +235,13 @@ def wall_not_occupied(control: Run, tuned: Run) -> None:  # occupied_threshold 6
 def reordered(control: Run, tuned: Run) -> None:  # use_clustering -> False: input order, different predictions
     assert paths_differ(control, tuned)
     assert all(np.array_equal(c[0].ids, t[0].ids) for c, t in zip(control.outputs, tuned.outputs))
+
+
+def through_the_wall(control: Run, tuned: Run) -> None:  # stop_at_obstacles -> False, walkers heading into the wall
+    # the stop layer ends every path before the wall; without it the network's own paths go into or past it
+    assert all(np.nanmax(r.paths[..., 0]) < WALL_X for r in control.results())
+    assert any(np.nanmax(r.paths[..., 0]) >= WALL_X for r in tuned.results())
+    assert all(not r.first_pass_only for r in tuned.results())
 
 
 def forgotten_sooner(control: Run, tuned: Run) -> None:  # stale_timeout_s 3.2 -> 0.8, walker 1 gone 0.4 s after the change
@@ -368,6 +381,11 @@ TABLE: dict[str, Row] = {
     # two walking side by side 0.9 m apart (one DBSCAN cluster) and one 3 m ahead between them: by position the third
     # comes between the pair, by cluster before it
     "use_clustering": Row(False, reordered, Scene(walkers=3, offsets=((0.0, 0.0), (0.9, 0.0), (0.3, 3.0)))),
+    # three walkers 4.1-4.9 m from the wall at the start, 0.5 m/s towards it: 1.2-2.0 m from it at the end, their paths
+    # (4.8 s ahead) cross it
+    "stop_at_obstacles": Row(False, through_the_wall, Scene(walkers=3, approach=0.5,
+                                                            offsets=((3.5, 0.0), (3.9, 1.5), (4.3, -1.5))),
+                             shipped_model=True),
     "stale_timeout_s": Row(0.8, forgotten_sooner, Scene(vanish_after_s=0.0)),
     "max_latency_s": Row(0.5, late_stamps_dropped, Scene(lag_s=1.0)),
     "track_namespaces": Row(["people"], other_namespace_ignored, Scene(other_namespace=True)),
@@ -421,10 +439,11 @@ def test_a_live_change_has_the_effect_it_names(tiny_checkpoint: Path, name: str)
     the wrong setting, or applied only at the next configure: the tuned node's outputs after the change must show the
     row's effect and the control's must not."""
     row = TABLE[name]
+    checkpoint = weights_dir() / "stgnit_all.pt" if row.shipped_model else tiny_checkpoint
     events = inputs(row.scene)
     start = {**BASE, **row.start}
-    control = control_run(tiny_checkpoint, row.scene, start, events)
-    tuned = Run(tiny_checkpoint, start)
+    control = control_run(checkpoint, row.scene, start, events)
+    tuned = Run(checkpoint, start)
     try:
         tuned.node.callbacks.on_map(wall_message(row.scene.wall_value), START)
         tuned.feed([e for e in events if e[0] < CHANGE_NS], tuned.before)
