@@ -126,6 +126,18 @@ def block_accuracy_ratios(repo: Path) -> list[str]:
             f"`{cond}` {ratio(s['ade'], c3['ade'])} / {ratio(s['fde'], c3['fde'])} x CVM-3 (minADE_3 / minFDE_3), "
             f"{ratio(s['ade1'], cv['ade'])} / {ratio(s['fde1'], cv['fde'])} x CVM (ADE_1 / FDE_1)"
         )
+    alone = []
+    for cond in CONDITIONS:
+        lo, c3 = [learned_only(m, cond, sc) for sc in SCENES], m["cvm3"][cond]["avg"]
+        alone.append(f"`{cond}` {ratio(mean_of(lo, 'ade'), c3['ade'])} / {ratio(mean_of(lo, 'fde'), c3['fde'])}")
+    extra = []
+    if "cvm3_stop" in m:  # both through the stop layer, on the scenes with a map
+        extra.append("with the stop layer on both sides, against CVM-3 through it: " + ", ".join(
+            f"{sc} `p` {ratio(m['stgnit']['p'][sc]['ade'], m['cvm3_stop']['p'][sc]['ade'])}" for sc in ("eth", "hotel")))
+    if "lscv3" in m and "p+jitter" in m["stgnit"]:
+        j = m["stgnit"]["p+jitter"]["avg"]
+        extra.append(f"`p+jitter` (5 cm on the histories) {ratio(j['ade'], m['lscv3']['p+jitter']['avg']['ade'])} x LSCV-3 "
+                     f"(minADE_3), first path {ratio(j['ade1'], m['lscv']['p+jitter']['avg']['ade'])} x LSCV (ADE_1)")
     per_scene = ", ".join(f"{sc} {ratio(m['stgnit']['p'][sc]['ade1'], m['cvm']['p'][sc]['ade'])}" for sc in SCENES)
     io = ev["inside_obstacles"]["hotel"]
     shares = "; ".join(
@@ -140,6 +152,8 @@ def block_accuracy_ratios(repo: Path) -> list[str]:
     )
     return [
         f"- Five-scene mean against the baselines (`{ETH_UCY}`): " + "; ".join(parts) + ".",
+        "- The network alone (no stop layer), five-scene mean, minADE_3 / minFDE_3 x CVM-3: " + "; ".join(alone)
+        + "".join(f"; {e}" for e in extra) + ".",
         f"- First path ADE_1 against CVM per scene in `p`: {per_scene}.",
         f"- Predicted points (all modes) inside occupied cells on hotel, the scene with the most map: {shares}.",
         f"- Walkers heading straight at a wall or a column (`stgnit-scenarios`, `docs/results/scenarios.json`), "
