@@ -26,9 +26,11 @@ DELETE, wins) or ``cleared_by_deleteall`` (a later DELETEALL takes it back).
 from __future__ import annotations
 
 import array
+import contextlib
 import copy
+import gc
 from collections import Counter
-from collections.abc import Collection
+from collections.abc import Collection, Iterator
 from typing import Any
 
 import numpy as np
@@ -196,7 +198,8 @@ def occupancy_grid_message(grid: OccupancyMap, stamp_ns: int, frame_id: str | No
 
 #: Whether the generated message classes have the slot layout the fast builders below rely on
 #: (rosidl_generator_py: one ``_<field>`` slot per field and ``_check_fields``); else the plain constructors are used.
-_FAST_MESSAGES = {"_x", "_y", "_z", "_check_fields"} <= set(Point.__slots__) and "_check_fields" in Marker.__slots__
+_FAST_MESSAGES = ({"_x", "_y", "_z", "_check_fields"} <= set(Point.__slots__) and "_check_fields" in Marker.__slots__
+                  and {"_r", "_g", "_b", "_a", "_check_fields"} <= set(ColorRGBA.__slots__))
 _CHECK_FIELDS = Point()._check_fields if _FAST_MESSAGES else False  # what the generated constructors set (ROS_PYTHON_CHECK_FIELDS)
 
 
@@ -216,17 +219,53 @@ def ground_points(xy: list[list[float]]) -> list[Point]:
     return out
 
 
-_MARKER_SLOTS = tuple(Marker.__slots__)
+@contextlib.contextmanager
+def no_collection() -> Iterator[None]:
+    """Pause the garbage collector while a large message is built (then restore it as it was).
+
+    An output message of a tick is tens of thousands of generated message objects (200 tracks x 3 modes x 12
+    points; five times that at 1000) that hold no reference cycles: collecting while they are made walks all of
+    them again at each collection that the allocations trigger, a cost that grows faster than the message
+    (measured at 1000 tracks: ``predicted_people`` 96 -> 36 ms, ``predicted_paths`` 53 -> 23 ms).
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def slot_copier(cls: type) -> Any:
+    """A function that returns a shallow copy of an instance of the generated message class ``cls`` (every slot
+    copied by one straight-line statement: no loop over the slots, no attribute lookups by name)."""
+    slots = tuple(cls.__slots__)
+    if not all(s.isidentifier() for s in slots):
+        raise ValueError(f"{cls.__name__}: slot names {slots} are not identifiers")
+    body = "".join(f"    o.{s} = m.{s}\n" for s in slots)
+    namespace: dict[str, Any] = {"_new": cls.__new__, "_cls": cls}
+    exec(f"def copy_message(m):\n    o = _new(_cls)\n{body}    return o\n", namespace)  # noqa: S102 - code built from slot names
+    return namespace["copy_message"]
+
+
+_MARKER_COPY = slot_copier(Marker) if _FAST_MESSAGES else None
 
 
 def marker_copy(marker: Marker) -> Marker:
-    """A shallow copy of ``marker`` (its sub-messages shared), as ``copy.copy`` makes it, in a third of the time."""
-    if not _FAST_MESSAGES:
+    """A shallow copy of ``marker`` (its sub-messages shared), as ``copy.copy`` makes it, in a tenth of the time."""
+    if _MARKER_COPY is None:
         return copy.copy(marker)
-    out = Marker.__new__(Marker)
-    for slot in _MARKER_SLOTS:
-        setattr(out, slot, getattr(marker, slot))
-    return out
+    return _MARKER_COPY(marker)
+
+
+def colour(r: float, g: float, b: float, a: float) -> ColorRGBA:
+    """``ColorRGBA(r=r, g=g, b=b, a=a)`` of Python floats, built from its slots (a tick colours K x P markers)."""
+    if not _FAST_MESSAGES:
+        return ColorRGBA(r=r, g=g, b=b, a=a)
+    c = ColorRGBA.__new__(ColorRGBA)
+    c._r, c._g, c._b, c._a, c._check_fields = r, g, b, a, _CHECK_FIELDS
+    return c
 
 
 def clock_message(stamp_ns: int) -> Clock:

@@ -12,7 +12,18 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from stgnit_ros.core.service import TickResult
-from stgnit_ros.ros.messages import ADD, CYLINDER, DELETE, LINE_STRIP, ground_points, marker_copy, ns_to_duration, ns_to_stamp
+from stgnit_ros.ros.messages import (
+    ADD,
+    CYLINDER,
+    DELETE,
+    LINE_STRIP,
+    colour,
+    ground_points,
+    marker_copy,
+    no_collection,
+    ns_to_duration,
+    ns_to_stamp,
+)
 from stgnit_ros.ros.predicted_tracks import SOURCE_FALLBACK_STATIONARY, fallbacks, mode_probabilities
 
 #: Namespace of the model's paths of mode ``k`` of the tracks of source (tracker) namespace ``ns`` (published order:
@@ -78,6 +89,12 @@ def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray
     For speed (a tick builds K x P markers) the markers of one mode are shallow copies of one template: they
     share their header, pose, scale and lifetime objects (read-only use, as in publishing, is unaffected).
     """
+    with no_collection():
+        return _predicted_paths_message(result, lifetime_ns)
+
+
+def _predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray:
+    """:func:`predicted_paths_message`'s body (built with the garbage collector paused)."""
     header = Header(frame_id=result.frame_id, stamp=ns_to_stamp(result.stamp_ns))
     lifetime = ns_to_duration(lifetime_ns)
     markers = []
@@ -115,15 +132,15 @@ def predicted_paths_message(result: TickResult, lifetime_ns: int) -> MarkerArray
             m = marker_copy(template)
             m.ns = name(source_ns, k)
             m.id = track_id
-            m.color = ColorRGBA(r=r, g=g, b=b, a=a)
+            m.color = colour(r, g, b, a)
             m.points = ground_points(path)
             markers.append(m)
         deletes(k, withdrawn + fb_keys)
-    colour = ColorRGBA(r=FALLBACK_COLOUR[0], g=FALLBACK_COLOUR[1], b=FALLBACK_COLOUR[2], a=FALLBACK_COLOUR[3])
-    line = Marker(header=header, ns="", id=0, type=LINE_STRIP, action=ADD, lifetime=lifetime, color=colour)
+    grey = ColorRGBA(r=FALLBACK_COLOUR[0], g=FALLBACK_COLOUR[1], b=FALLBACK_COLOUR[2], a=FALLBACK_COLOUR[3])
+    line = Marker(header=header, ns="", id=0, type=LINE_STRIP, action=ADD, lifetime=lifetime, color=grey)
     line.pose.orientation.w = 1.0
     line.scale.x = PATH_WIDTH_M
-    disc = Marker(header=header, ns="", id=0, type=CYLINDER, action=ADD, lifetime=lifetime, color=colour)
+    disc = Marker(header=header, ns="", id=0, type=CYLINDER, action=ADD, lifetime=lifetime, color=grey)
     fb_xy = fb_paths.transpose(1, 0, 2).tolist()  # [F][T][2]
     for (source_ns, track_id), path, source, radius in zip(fb_keys, fb_xy, fb_source.tolist(), fb_radius.tolist()):
         if source == SOURCE_FALLBACK_STATIONARY:

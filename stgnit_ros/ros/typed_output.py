@@ -26,7 +26,7 @@ from std_msgs.msg import Header
 
 from stgnit_ros.config import STEP_S
 from stgnit_ros.core.service import TickResult
-from stgnit_ros.ros.messages import ns_to_duration, ns_to_stamp
+from stgnit_ros.ros.messages import no_collection, ns_to_duration, ns_to_stamp
 from stgnit_ros.ros.predicted_tracks import SOURCE_MODEL, fallbacks, mode_probabilities
 
 #: Topic of the typed output (relative, beside ``predicted_paths``).
@@ -83,42 +83,77 @@ def _poses(xy: np.ndarray) -> list[list[Pose]]:
     idx = np.where(moving, np.arange(t)[None], -1)
     idx = np.maximum.accumulate(idx, axis=1)  # the last moving step's heading; -1 = none yet
     yaw = np.where(idx >= 0, np.take_along_axis(yaw, np.maximum(idx, 0), axis=1), 0.0)
-    qz, qw = np.sin(yaw / 2).tolist(), np.cos(yaw / 2).tolist()
-    pts = xy.tolist()
-    out = []
-    for i in range(n):
-        row = []
-        for (x, y), z, w in zip(pts[i], qz[i], qw[i]):
-            if _FAST:
-                p, q, pose = Point.__new__(Point), Quaternion.__new__(Quaternion), Pose.__new__(Pose)
-                p._x, p._y, p._z, p._check_fields = x, y, 0.0, _CHECK
-                q._x, q._y, q._z, q._w, q._check_fields = 0.0, 0.0, z, w, _CHECK
-                pose._position, pose._orientation, pose._check_fields = p, q, _CHECK
-            else:
-                pose = Pose(position=Point(x=x, y=y), orientation=Quaternion(z=z, w=w))
-            row.append(pose)
-        out.append(row)
-    return out
+    qz, qw = np.sin(yaw / 2).reshape(-1).tolist(), np.cos(yaw / 2).reshape(-1).tolist()
+    pts = xy.reshape(-1, 2).tolist()
+    if not _FAST:
+        flat = [Pose(position=Point(x=x, y=y), orientation=Quaternion(z=z, w=w)) for (x, y), z, w in zip(pts, qz, qw)]
+        return [flat[i * t : (i + 1) * t] for i in range(n)]
+    new_point, new_quaternion, new_pose, check = Point.__new__, Quaternion.__new__, Pose.__new__, _CHECK
+    flat = []
+    append = flat.append
+    for (x, y), z, w in zip(pts, qz, qw):
+        p, q, pose = new_point(Point), new_quaternion(Quaternion), new_pose(Pose)
+        p._x, p._y, p._z, p._check_fields = x, y, 0.0, check
+        q._x, q._y, q._z, q._w, q._check_fields = 0.0, 0.0, z, w, check
+        pose._position, pose._orientation, pose._check_fields = p, q, check
+        append(pose)
+    return [flat[i * t : (i + 1) * t] for i in range(n)]
+
+
+def _builders(types: dict[str, type]) -> tuple[Any, Any]:
+    """``(path(poses, step, probability), person(track_id, namespace, source_id, source, radius, paths))``: the typed
+    output's messages, built from their slots where the generated classes have them (as their constructors make them)."""
+    path_t, person_t = types["PredictedPath"], types["PredictedPerson"]
+    person_slots = {"_track_id", "_source_namespace", "_source_id", "_source", "_radius", "_paths", "_check_fields"}
+    path_slots = {"_path", "_time_step", "_probability", "_check_fields"}
+    fast = _FAST and path_slots <= set(path_t.__slots__) and person_slots <= set(person_t.__slots__)
+    if not fast:
+        def plain_path(poses: list, step: Any, probability: float) -> Any:
+            return path_t(path=poses, time_step=step, probability=probability)
+
+        def plain_person(track_id: int, ns: str, source_id: int, source: int, radius: float, paths: list) -> Any:
+            return person_t(track_id=track_id, source_namespace=ns, source_id=source_id, source=source, radius=radius, paths=paths)
+
+        return plain_path, plain_person
+    check = path_t()._check_fields
+
+    def path(poses: list, step: Any, probability: float) -> Any:
+        m = path_t.__new__(path_t)
+        m._path, m._time_step, m._probability, m._check_fields = poses, step, probability, check
+        return m
+
+    def person(track_id: int, ns: str, source_id: int, source: int, radius: float, paths: list) -> Any:
+        m = person_t.__new__(person_t)
+        m._track_id, m._source_namespace, m._source_id, m._source, m._radius = track_id, ns, source_id, source, radius
+        m._paths, m._check_fields = paths, check
+        return m
+
+    return path, person
 
 
 def predicted_people_message(result: TickResult, types: dict[str, type]) -> Any:
     """``stgnit_msgs/PredictedPeople`` of one tick (``types`` from :func:`load_types`; layout in the module docstring)."""
-    people_t, person_t, path_t = types["PredictedPeople"], types["PredictedPerson"], types["PredictedPath"]
+    with no_collection():
+        return _predicted_people_message(result, types)
+
+
+def _predicted_people_message(result: TickResult, types: dict[str, type]) -> Any:
+    """:func:`predicted_people_message`'s body (built with the garbage collector paused)."""
+    people_t = types["PredictedPeople"]
+    path_t, person_t = _builders(types)
     step = ns_to_duration(round(STEP_S * 1e9))
     n_modes, _, n_tracks, _ = result.paths.shape
-    prob = mode_probabilities(result).tolist()  # [K][P]
+    prob = mode_probabilities(result).astype(np.float64).tolist()  # [K][P]
     model = _poses(result.paths.transpose(0, 2, 1, 3).reshape(n_modes * n_tracks, -1, 2)) if n_modes * n_tracks else []
     people = []
     out_ids = np.asarray(result.output_ids, dtype=np.int64).tolist()
     for p, (track_id, ns, source_id) in enumerate(zip(out_ids, result.namespaces.tolist(), result.ids.tolist())):
-        paths = [path_t(path=model[k * n_tracks + p], time_step=step, probability=float(prob[k][p])) for k in range(n_modes)]
-        people.append(person_t(track_id=int(track_id), source_namespace=str(ns), source_id=int(source_id),
-                               source=SOURCE_MODEL, radius=0.0, paths=paths))
+        paths = [path_t(model[k * n_tracks + p], step, prob[k][p]) for k in range(n_modes)]
+        people.append(person_t(int(track_id), str(ns), int(source_id), SOURCE_MODEL, 0.0, paths))
     fb_ids, fb_paths, fb_source, fb_radius = fallbacks(result)
     fb_poses = _poses(fb_paths.transpose(1, 0, 2)) if len(fb_ids) else []
     fb_out = np.asarray(result.fallback_output_ids, dtype=np.int64).tolist()
     for f, (track_id, ns, source_id) in enumerate(zip(fb_out, np.asarray(result.fallback_namespaces).tolist(), fb_ids.tolist())):
-        people.append(person_t(track_id=int(track_id), source_namespace=str(ns), source_id=int(source_id),
-                               source=int(fb_source[f]), radius=float(fb_radius[f]),
-                               paths=[path_t(path=fb_poses[f], time_step=step, probability=1.0)]))
+        people.append(person_t(int(track_id), str(ns), int(source_id), int(fb_source[f]), float(fb_radius[f]),
+                               [path_t(fb_poses[f], step, 1.0)]))
     return people_t(header=Header(frame_id=result.frame_id, stamp=ns_to_stamp(result.stamp_ns)), people=people)
