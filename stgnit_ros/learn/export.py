@@ -11,6 +11,7 @@ scenes, nodes, edges and neighbour slots are dynamic. Layout and names: ``docs/o
 
 from __future__ import annotations
 
+import copy
 import json
 import warnings
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ from stgnit_ros.core.inference import (
     onnx_paths,
     sha256,
 )
-from stgnit_ros.core.model import STGNIT
+from stgnit_ros.core.model import STGNIT, ChannelledSTGCN, StateReadoutGRU, _node_rows, take_rows
 from stgnit_ros.core.neighbours import Neighbours
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
 from stgnit_ros.core.predictor import TwoPassPredictor
@@ -64,6 +65,85 @@ class RecordingNetwork:
                rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.calls["decode"] = {**batch.inputs(), "nodes": nodes, "hidden": hidden, "edges": edges, **decode_feeds(neighbours, rows)}
         return self.network.decode(batch, nodes, hidden, edges, neighbours, rows)
+
+
+#: Largest edge score (an edge embedding channel) for which the exported graph convolution takes the softmax
+#: without subtracting each row's maximum: exp(60) summed over thousands of edges stays far from float32's range.
+UNSHIFTED_SCORE_LIMIT = 60.0
+
+
+class SegmentSum(torch.autograd.Function):
+    """``out = zeros`` with ``vals [E, ...]`` added into row ``recv [E]`` (repeated rows add up); exported as ONNX
+    ``ScatterND`` with ``reduction="add"`` (opset 16), which sums repeated indices (``index_add`` has no export)."""
+
+    @staticmethod
+    def forward(ctx: Any, zeros: torch.Tensor, recv: torch.Tensor, vals: torch.Tensor) -> torch.Tensor:  # noqa: ARG004
+        return zeros.index_add(0, recv, vals)
+
+    @staticmethod
+    def symbolic(g: Any, zeros: Any, recv: Any, vals: Any) -> Any:
+        axis = g.op("Constant", value_t=torch.tensor([1], dtype=torch.long))
+        return g.op("ScatterND", zeros, g.op("Unsqueeze", recv, axis), vals, reduction_s="add")
+
+
+class EdgeListSTGCN(nn.Module):
+    """The exported form of a :class:`core.model.ChannelledSTGCN` (same weights, same outputs to float rounding):
+    the messages run over the list of real edges instead of every slot of the ``[R, D]`` neighbour tables, and
+    sum per receiving node with one ``ScatterND``.
+
+    ``D`` is the largest in-degree, so the tables are mostly empty slots where degrees vary (about half at 200
+    tracks, with obstacle nodes): the slot form computes ``[R, D, T, C]`` tensors, this one ``[P, T, C]``. The
+    softmax weights ``exp(a) / (1 + sum exp(a))`` (the self loop's logit 0) are taken without the row maximum
+    subtracted, which is exact when the scores are bounded: :func:`edge_score_bound` (``GRU_af``'s read-out of a
+    hidden state in (-1, 1)) at most :data:`UNSHIFTED_SCORE_LIMIT`.
+    """
+
+    def __init__(self, conv: ChannelledSTGCN) -> None:
+        super().__init__()
+        self.conv = conv
+
+    def forward(self, x: torch.Tensor, edges: torch.Tensor, neighbours: Neighbours) -> torch.Tensor:
+        c = self.conv
+        y = c.act(c.self_w(x) + self.messages(x, edges, neighbours))
+        y = c.tcn(y.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)
+        return c.out_act(y + x)
+
+    def messages(self, x: torch.Tensor, edges: torch.Tensor, neighbours: Neighbours) -> torch.Tensor:
+        """``ChannelledSTGCN.messages`` over the edge list: ``[B, T, N, C]``."""
+        c = self.conv
+        b, t_len, n, ch = x.shape
+        rows, d = neighbours.mask.shape
+        filled = torch.nonzero(neighbours.mask)  # [P, 2] (receiving row, slot) of every edge
+        slot = filled[:, 0] * d + filled[:, 1]
+        afc = take_rows(edges, neighbours.edge_slot.reshape(-1).index_select(0, slot))  # [P, T, C]
+        sent = take_rows(_node_rows(c.nb_w(x)), neighbours.sender.reshape(-1).index_select(0, slot))
+        if c.edge_w is not None:
+            sent = sent + c.edge_w(afc)
+        w = torch.exp(afc)
+        zeros = x.new_zeros(rows, t_len, ch)
+        msg = SegmentSum.apply(zeros, filled[:, 0], w * sent) / (SegmentSum.apply(zeros, filled[:, 0], w) + 1.0)
+        return msg.reshape(b, n, t_len, ch).permute(0, 2, 1, 3)
+
+
+def edge_score_bound(model: STGNIT) -> float:
+    """An upper bound of ``|edge embedding|`` (every channel, step and edge) of ``model``, or inf where there is none:
+    with ``compensation="paper"`` the edges are ``GRU_af``'s linear read-out of GRU hidden states, which lie in (-1, 1)."""
+    gru = model.GRU_af
+    if not isinstance(gru, StateReadoutGRU):
+        return float("inf")
+    w, bias = gru.fill.weight.detach(), gru.fill.bias.detach()
+    return float((w.abs().sum(dim=1) + bias.abs()).max())
+
+
+def export_form(model: STGNIT) -> tuple[STGNIT, dict[str, str]]:
+    """The network as it is exported: a copy of ``model`` with modules replaced by exported forms of the same
+    outputs (:class:`EdgeListSTGCN` where :func:`edge_score_bound` allows it), and which forms (for the sidecar)."""
+    forms = {"graph_convolution": "slots"}
+    if isinstance(model.STGCN, ChannelledSTGCN) and edge_score_bound(model) <= UNSHIFTED_SCORE_LIMIT:
+        model = copy.deepcopy(model)
+        model.STGCN = EdgeListSTGCN(model.STGCN)
+        forms["graph_convolution"] = "edge_list"
+    return model.eval(), forms
 
 
 class StageModule(nn.Module):
@@ -155,19 +235,21 @@ def export_checkpoint(checkpoint: Path | str, out_dir: Path | str | None = None,
     target = checkpoint if out_dir is None else Path(out_dir) / checkpoint.name
     files = onnx_paths(target)
     calls = record_stages(model, config)
+    exported, forms = export_form(model)
     meta: dict[str, Any] = {
         "format": "stgnit-onnx-1",
         "checkpoint": checkpoint.name,
         "checkpoint_sha256": sha256(checkpoint),
         "config": config.to_dict(),
         "opset": OPSET,
+        "forms": forms,
         "torch": torch.__version__,
         "stages": {},
     }
     for stage in STAGES:
         values = calls[stage]
         names = list(values)
-        module = StageModule(model, stage, names).eval()
+        module = StageModule(exported, stage, names).eval()
         args = tuple(torch.from_numpy(np.ascontiguousarray(values[k])) for k in names)
         axes = {k: dynamic_axes(k, values[k]) for k in names}
         axes.update({k: OUTPUT_AXES[k] for k in OUTPUTS[stage]})

@@ -149,3 +149,38 @@ def test_stale_or_missing_files_are_refused(exported: tuple[Path, str], tmp_path
         load_network(copy, "onnxruntime")
     with pytest.raises(ValueError, match="backend must be one of"):
         load_network(copy, "tensorrt")
+
+
+def test_edge_list_convolution_only_where_the_edge_scores_are_bounded() -> None:
+    """The exported graph convolution (over the edge list, softmax without the row maximum) gives the slot form's
+    outputs on the example's decode inputs, also with edge scores near its limit; above the limit, or where the
+    edges are not a bounded read-out (``compensation="fill"``), the slot form is exported.
+    Breaks caught: an edge counted twice or missed (wrong row, slot or sender), the self loop's weight left out,
+    an overflow of the unshifted softmax accepted."""
+    from stgnit_ros.learn.export import UNSHIFTED_SCORE_LIMIT, StageModule, edge_score_bound, export_form, record_stages
+
+    torch.manual_seed(0)
+    cfg = StgnitConfig(model=ModelConfig(**VARIANTS["default"]))
+    model = STGNIT(cfg.model).eval()
+    _perturb(model, 2)
+    calls = record_stages(model, cfg)["decode"]
+    args = tuple(torch.from_numpy(np.ascontiguousarray(v)) for v in calls.values())
+    for target in (5.0, 0.9 * UNSHIFTED_SCORE_LIMIT):
+        with torch.no_grad():
+            model.GRU_af.fill.weight.mul_(target / edge_score_bound(model))
+            model.GRU_af.fill.bias.mul_(target / edge_score_bound(model))
+        exported, forms = export_form(model)
+        assert forms["graph_convolution"] == "edge_list" and exported is not model
+        with torch.no_grad():
+            want = StageModule(model, "decode", list(calls))(*args)
+            got = StageModule(exported, "decode", list(calls))(*args)
+        for g, w in zip(got, want):
+            assert torch.isfinite(g).all()
+            np.testing.assert_allclose(g.numpy(), w.numpy(), atol=2e-5, rtol=1e-5)
+    with torch.no_grad():
+        model.GRU_af.fill.weight.mul_(2.0)
+        model.GRU_af.fill.bias.mul_(2.0)
+    assert edge_score_bound(model) > UNSHIFTED_SCORE_LIMIT
+    assert export_form(model) == (model, {"graph_convolution": "slots"})
+    legacy = STGNIT(ModelConfig(**VARIANTS["first_network"])).eval()
+    assert export_form(legacy)[1] == {"graph_convolution": "slots"}
