@@ -41,6 +41,10 @@ OUTPUTS = {"nodes": ("nodes", "hidden"), "edges": ("edges",), "decode": ("paths"
 EDGE_CHUNK = 1024
 #: Allocations of at least this many bytes are memory-mapped (and so returned to the system when freed).
 MMAP_THRESHOLD = 1024 * 1024
+#: Free memory at the top of the heap is given back to the system only beyond this many bytes: the smaller buffers of
+#: a tick (ONNX Runtime's intermediates, below ``MMAP_THRESHOLD``) then reuse the same pages tick after tick instead
+#: of faulting in fresh zeroed ones (glibc's default once ``MMAP_THRESHOLD`` is set: 128 KiB).
+TRIM_THRESHOLD = 16 * 1024 * 1024
 
 
 class BackendUnavailable(RuntimeError):
@@ -173,14 +177,16 @@ def return_freed_memory() -> bool:
     """Have glibc memory-map allocations of ``MMAP_THRESHOLD`` bytes and more, so that a tick's freed buffers go back
     to the system (its default threshold grows with the buffers freed, and the heap then keeps tens of MB at 200
     tracks: peak RSS of the node 163 instead of 147 MB there, measured). The price: those buffers are mapped and
-    zeroed afresh each tick (about a quarter more CPU per tick at 200 tracks; docs/speed.md). Process-wide; the
-    runtime path's (the node, the replay) only caller is :class:`OnnxNetwork`. False where there is no glibc."""
+    zeroed afresh each tick. The heap keeps up to ``TRIM_THRESHOLD`` of free memory at its top, so the smaller
+    buffers are not (A/B in one process, 200 tracks with the map: 17 000 -> 5 800 page faults and 122 -> 105 ms CPU
+    per tick, peak RSS of the row +5 MB). Process-wide; the runtime path's (the node, the replay) only caller is
+    :class:`OnnxNetwork`. False where there is no glibc."""
     import ctypes
     import ctypes.util
 
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        return bool(libc.mallopt(-3, MMAP_THRESHOLD))  # M_MMAP_THRESHOLD
+        return bool(libc.mallopt(-3, MMAP_THRESHOLD)) and bool(libc.mallopt(-1, TRIM_THRESHOLD))  # M_MMAP_, M_TRIM_THRESHOLD
     except (OSError, AttributeError):
         return False
 
