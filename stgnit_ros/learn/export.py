@@ -125,6 +125,25 @@ class EdgeListSTGCN(nn.Module):
         return msg.reshape(b, n, t_len, ch).permute(0, 2, 1, 3)
 
 
+class TimeMajorReadoutGRU(nn.Module):
+    """The exported form of a :class:`core.model.StateReadoutGRU` (same weights, same outputs): its GRU runs
+    time-major and the read-out ``phi_c`` is applied before the result is put back batch-first, so the graph
+    transposes the ``C``-channel output instead of the ``H``-channel hidden states (64 against 9 floats per
+    row and step)."""
+
+    def __init__(self, readout: StateReadoutGRU) -> None:
+        super().__init__()
+        gru = readout.gru
+        self.gru = nn.GRU(gru.input_size, gru.hidden_size, batch_first=False, bidirectional=gru.bidirectional)
+        self.gru.load_state_dict(gru.state_dict())
+        self.fill, self.hidden = readout.fill, readout.hidden
+
+    def forward(self, emb: torch.Tensor, observed: torch.Tensor | None = None,
+                need_hidden: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:  # noqa: ARG002 - as StateReadoutGRU
+        h_all, _ = self.gru(emb.transpose(0, 1))  # [T, R, H']
+        return self.fill(h_all).transpose(0, 1), (h_all[-1] if need_hidden else None)
+
+
 def edge_score_bound(model: STGNIT) -> float:
     """An upper bound of ``|edge embedding|`` (every channel, step and edge) of ``model``, or inf where there is none:
     with ``compensation="paper"`` the edges are ``GRU_af``'s linear read-out of GRU hidden states, which lie in (-1, 1)."""
@@ -138,11 +157,18 @@ def edge_score_bound(model: STGNIT) -> float:
 def export_form(model: STGNIT) -> tuple[STGNIT, dict[str, str]]:
     """The network as it is exported: a copy of ``model`` with modules replaced by exported forms of the same
     outputs (:class:`EdgeListSTGCN` where :func:`edge_score_bound` allows it), and which forms (for the sidecar)."""
-    forms = {"graph_convolution": "slots"}
-    if isinstance(model.STGCN, ChannelledSTGCN) and edge_score_bound(model) <= UNSHIFTED_SCORE_LIMIT:
-        model = copy.deepcopy(model)
+    forms = {"graph_convolution": "slots", "compensation": "as_trained"}
+    edge_list = isinstance(model.STGCN, ChannelledSTGCN) and edge_score_bound(model) <= UNSHIFTED_SCORE_LIMIT
+    time_major = isinstance(model.GRU_vf, StateReadoutGRU) and isinstance(model.GRU_af, StateReadoutGRU)
+    if not (edge_list or time_major):
+        return model, forms
+    model = copy.deepcopy(model)
+    if edge_list:
         model.STGCN = EdgeListSTGCN(model.STGCN)
         forms["graph_convolution"] = "edge_list"
+    if time_major:
+        model.GRU_vf, model.GRU_af = TimeMajorReadoutGRU(model.GRU_vf), TimeMajorReadoutGRU(model.GRU_af)
+        forms["compensation"] = "time_major"
     return model.eval(), forms
 
 

@@ -170,7 +170,7 @@ def test_edge_list_convolution_only_where_the_edge_scores_are_bounded() -> None:
             model.GRU_af.fill.weight.mul_(target / edge_score_bound(model))
             model.GRU_af.fill.bias.mul_(target / edge_score_bound(model))
         exported, forms = export_form(model)
-        assert forms["graph_convolution"] == "edge_list" and exported is not model
+        assert forms == {"graph_convolution": "edge_list", "compensation": "time_major"} and exported is not model
         with torch.no_grad():
             want = StageModule(model, "decode", list(calls))(*args)
             got = StageModule(exported, "decode", list(calls))(*args)
@@ -181,6 +181,29 @@ def test_edge_list_convolution_only_where_the_edge_scores_are_bounded() -> None:
         model.GRU_af.fill.weight.mul_(2.0)
         model.GRU_af.fill.bias.mul_(2.0)
     assert edge_score_bound(model) > UNSHIFTED_SCORE_LIMIT
-    assert export_form(model) == (model, {"graph_convolution": "slots"})
+    assert export_form(model)[1] == {"graph_convolution": "slots", "compensation": "time_major"}
     legacy = STGNIT(ModelConfig(**VARIANTS["first_network"])).eval()
-    assert export_form(legacy)[1] == {"graph_convolution": "slots"}
+    assert export_form(legacy) == (legacy, {"graph_convolution": "slots", "compensation": "as_trained"})
+
+
+@pytest.mark.parametrize("bidirectional", [False, True])
+def test_time_major_compensation_equals_the_trained_form(bidirectional: bool) -> None:
+    """The exported compensation GRUs (time-major, read-out before the transpose) give the trained modules' node and
+    edge encodings, uni- and bidirectional. Breaks caught: weights not carried over, the two directions' halves
+    swapped, the last hidden state taken at the wrong step."""
+    from stgnit_ros.learn.export import StageModule, export_form, record_stages
+
+    torch.manual_seed(0)
+    cfg = StgnitConfig(model=ModelConfig(**VARIANTS["default"], compensation_bidirectional=bidirectional))
+    model = STGNIT(cfg.model).eval()
+    _perturb(model, 3)
+    exported, forms = export_form(model)
+    assert forms["compensation"] == "time_major"
+    calls = record_stages(model, cfg)
+    for stage in ("nodes", "edges"):
+        args = tuple(torch.from_numpy(np.ascontiguousarray(v)) for v in calls[stage].values())
+        with torch.no_grad():
+            want = StageModule(model, stage, list(calls[stage]))(*args)
+            got = StageModule(exported, stage, list(calls[stage]))(*args)
+        for g, w in zip(got, want):
+            np.testing.assert_allclose(g.numpy(), w.numpy(), atol=1e-6, rtol=0, err_msg=stage)
