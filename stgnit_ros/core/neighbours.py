@@ -13,6 +13,8 @@
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,6 +24,11 @@ import numpy as np
 _BRUTE_FORCE_POINTS = 96
 #: The half stencil of neighbouring cells (the other half is found from the other side).
 _HALF_STENCIL = ((0, 0), (0, 1), (1, -1), (1, 0), (1, 1))
+#: Pedestrian pairs of the last few scenes, by their exact inputs: the second pass of a tick asks for the same
+#: pedestrians' pairs again (only its obstacle nodes are new), and gets them without a second search.
+_PEDESTRIAN_PAIRS: OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+_PEDESTRIAN_PAIRS_KEPT = 8
+_PEDESTRIAN_PAIRS_LOCK = threading.Lock()
 
 
 @dataclass
@@ -265,18 +272,19 @@ def _limited_pairs(
             keys.append(np.minimum(i[keep], j[keep]) * n + np.maximum(i[keep], j[keep]))
             continue
         rr = np.float32(r)
+        if other is a:
+            i, j = _pedestrian_pairs(pos, seen, a, rr)
+            keys.append(i * n + j)
+            continue
         ta, ka = np.nonzero(seen[:, a])  # (step, pedestrian) of every observed position
         if len(ta) == 0:
             continue
-        if other is a:
-            pr = pairs_within(pos[ta, a[ka]], rr, groups=ta)
-            i, j = a[ka[pr[:, 0]]], a[ka[pr[:, 1]]]
-        else:  # obstacle nodes are static and seen at every step: their positions at the last step
-            so = other[seen[-1, other]]
-            if len(so) == 0:
-                continue
-            ia, iq, _ = GridIndex(pos[-1, so], max(float(rr), 1e-6)).query(pos[ta, a[ka]], rr)
-            i, j = a[ka[iq]], so[ia]
+        # obstacle nodes are static and seen at every step: their positions at the last step
+        so = other[seen[-1, other]]
+        if len(so) == 0:
+            continue
+        ia, iq, _ = GridIndex(pos[-1, so], max(float(rr), 1e-6)).query(pos[ta, a[ka]], rr)
+        i, j = a[ka[iq]], so[ia]
         keys.append(np.minimum(i, j) * n + np.maximum(i, j))
     if not keys:
         empty = np.zeros(0, dtype=np.int64)
@@ -284,3 +292,32 @@ def _limited_pairs(
     und = np.unique(np.concatenate(keys))
     lo, hi = und // n, und % n
     return np.concatenate([lo, hi]), np.concatenate([hi, lo])
+
+
+def _pedestrian_pairs(pos: np.ndarray, seen: np.ndarray, peds: np.ndarray, radius: np.float32) -> tuple[np.ndarray, np.ndarray]:
+    """``(i [E], j [E])``, ``i < j``, each pair once: the pedestrians ``peds`` (node indices) within ``radius`` of each
+    other at some step where both are seen (``pos [T, N, 2]``, ``seen [T, N]``). Remembered by the exact inputs for
+    the last ``_PEDESTRIAN_PAIRS_KEPT`` scenes (read-only results)."""
+    key = b"".join((radius.tobytes(), peds.astype(np.int64).tobytes(), np.ascontiguousarray(pos[:, peds]).tobytes(),
+                    np.ascontiguousarray(seen[:, peds]).tobytes()))
+    with _PEDESTRIAN_PAIRS_LOCK:
+        hit = _PEDESTRIAN_PAIRS.get(key)
+        if hit is not None:
+            _PEDESTRIAN_PAIRS.move_to_end(key)
+            return hit
+    ta, ka = np.nonzero(seen[:, peds])  # (step, pedestrian) of every observed position
+    if len(ta):
+        pr = pairs_within(pos[ta, peds[ka]], radius, groups=ta)
+        a, b = peds[ka[pr[:, 0]]], peds[ka[pr[:, 1]]]
+        span = int(peds.max()) + 1
+        und = np.unique(np.minimum(a, b) * span + np.maximum(a, b))
+        out = (und // span, und % span)
+    else:
+        out = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    for arr in out:
+        arr.setflags(write=False)
+    with _PEDESTRIAN_PAIRS_LOCK:
+        _PEDESTRIAN_PAIRS[key] = out
+        while len(_PEDESTRIAN_PAIRS) > _PEDESTRIAN_PAIRS_KEPT:
+            _PEDESTRIAN_PAIRS.popitem(last=False)
+    return out

@@ -66,6 +66,28 @@ def test_numpy_edges_equal_the_torch_edges(use_codes: bool) -> None:
         assert np.array_equal(got, want), (radius, orad, min_peds)
 
 
+def test_second_pass_edges_reuse_the_pedestrian_pairs_and_equal_the_torch_edges() -> None:
+    """A tick's two passes: the same pedestrians, then with obstacle nodes appended. The second call takes the
+    pedestrian pairs remembered from the first (same inputs); both equal the torch definition, and a scene whose
+    pedestrians moved (same shapes) gets its own pairs. Breaks caught: a remembered result used for other inputs
+    (a key missing the positions, the seen steps, the indices or the radius), pairs renumbered for the wrong N."""
+    from stgnit_ros.core import neighbours
+
+    hist, _ = walking_scene(40, seed=3, gap_prob=0.2)
+    moved = hist + np.linspace(0.0, 3.0, 40)[None, :, None]
+    obst = np.random.default_rng(3).uniform(-6, 6, (12, 2))
+    for h in (hist, hist, moved):
+        for o in (None, obst):
+            scene = build_scene(h, np.ones(h.shape[1], dtype=bool), o)
+            arrays, tensors = collate_arrays([scene]), collate([scene])
+            for radius, orad in ((4.0, 2.0), (2.0, 2.0)):
+                got = connected_pairs(arrays.features, arrays.codes, arrays.node_mask, arrays.is_obstacle, radius, orad)
+                neighbours._PEDESTRIAN_PAIRS.clear()
+                fresh = connected_pairs(arrays.features, arrays.codes, arrays.node_mask, arrays.is_obstacle, radius, orad)
+                want = torch_pairs(tensors, radius, orad).numpy()
+                assert np.array_equal(got, want) and np.array_equal(fresh, want), (radius, orad, o is None)
+
+
 def test_neighbour_tables_equal_the_torch_builder() -> None:
     rng = np.random.default_rng(7)
     b, n = 3, 9
