@@ -144,6 +144,61 @@ class TimeMajorReadoutGRU(nn.Module):
         return self.fill(h_all).transpose(0, 1), (h_all[-1] if need_hidden else None)
 
 
+class SkipInputGRU(nn.Module):
+    """The exported form of the decoder's ``BiGRU`` (an ``nn.GRU``: one layer, batch-first, with biases) when its
+    input is ``[dec, h]`` with ``h`` the same at every step (``decoder_skip``: the node's last ``GRU_vf`` state,
+    repeated over ``T_pred``): the GRU as plain ops, ``h``'s share of the input projection computed once per row
+    instead of once per step (64 of the 71 input columns), same outputs to float rounding.
+    ``forward(x [R, T, I])`` -> ``([R, T, D * H]``, ``[D, R, H])`` as ``nn.GRU``; ``x[:, :, split:]`` must not vary
+    over time."""
+
+    def __init__(self, gru: nn.GRU, split: int) -> None:
+        super().__init__()
+        if gru.num_layers != 1 or not gru.batch_first or not gru.bias:
+            raise ValueError("SkipInputGRU takes a one-layer, batch-first GRU with biases")
+        self.hidden, self.split = gru.hidden_size, int(split)
+        self.directions = 2 if gru.bidirectional else 1
+        h = self.hidden
+        for d in range(self.directions):
+            sfx = "_reverse" if d else ""
+            w_ih, w_hh = getattr(gru, f"weight_ih_l0{sfx}").detach(), getattr(gru, f"weight_hh_l0{sfx}").detach()
+            b_ih, b_hh = getattr(gru, f"bias_ih_l0{sfx}").detach(), getattr(gru, f"bias_hh_l0{sfx}").detach()
+            bias = b_ih.clone()
+            bias[: 2 * h] += b_hh[: 2 * h]  # the reset and update gates add both biases; the new gate's stays apart
+            self.register_buffer(f"w_step{d}", w_ih[:, :split].t().contiguous())  # [S, 3H]
+            self.register_buffer(f"w_const{d}", w_ih[:, split:].t().contiguous())  # [I - S, 3H]
+            self.register_buffer(f"bias{d}", bias)
+            self.register_buffer(f"w_hh{d}", w_hh.t().contiguous())  # [H, 3H]
+            self.register_buffer(f"b_hn{d}", b_hh[2 * h :].clone())
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h_size, t_len = self.hidden, x.shape[1]
+        steps = x[:, :, : self.split].transpose(0, 1)  # [T, R, S]
+        const = x[:, 0, self.split :]  # [R, I - S]
+        outs, last = [], []
+        for d in range(self.directions):
+            w_hh, b_hn = getattr(self, f"w_hh{d}"), getattr(self, f"b_hn{d}")
+            per_row = torch.matmul(const, getattr(self, f"w_const{d}")) + getattr(self, f"bias{d}")  # [R, 3H]
+            gi = torch.matmul(steps, getattr(self, f"w_step{d}")) + per_row  # [T, R, 3H]
+            g_r, g_z, g_n = torch.split(gi, h_size, dim=-1)  # [T, R, H] each
+            h = None
+            states: list[torch.Tensor] = [x.new_zeros(0)] * t_len
+            for t in range(t_len) if d == 0 else range(t_len - 1, -1, -1):
+                if h is None:  # h = 0: no recurrent product
+                    r, z = torch.sigmoid(g_r[t]), torch.sigmoid(g_z[t])
+                    n = torch.tanh(g_n[t] + r * b_hn)
+                    h = n - z * n
+                else:
+                    h_r, h_z, h_n = torch.split(torch.matmul(h, w_hh), h_size, dim=-1)
+                    r, z = torch.sigmoid(g_r[t] + h_r), torch.sigmoid(g_z[t] + h_z)
+                    n = torch.tanh(g_n[t] + r * (h_n + b_hn))
+                    h = n + z * (h - n)
+                states[t] = h
+            outs.append(torch.stack(states, dim=1))
+            last.append(h)
+        return (outs[0] if self.directions == 1 else torch.cat(outs, dim=-1)), torch.stack(last, dim=0)
+
+
 def edge_score_bound(model: STGNIT) -> float:
     """An upper bound of ``|edge embedding|`` (every channel, step and edge) of ``model``, or inf where there is none:
     with ``compensation="paper"`` the edges are ``GRU_af``'s linear read-out of GRU hidden states, which lie in (-1, 1)."""
@@ -157,12 +212,17 @@ def edge_score_bound(model: STGNIT) -> float:
 def export_form(model: STGNIT) -> tuple[STGNIT, dict[str, str]]:
     """The network as it is exported: a copy of ``model`` with modules replaced by exported forms of the same
     outputs (:class:`EdgeListSTGCN` where :func:`edge_score_bound` allows it), and which forms (for the sidecar)."""
-    forms = {"graph_convolution": "slots", "compensation": "as_trained"}
+    forms = {"graph_convolution": "slots", "compensation": "as_trained", "decoder": "as_trained"}
     edge_list = isinstance(model.STGCN, ChannelledSTGCN) and edge_score_bound(model) <= UNSHIFTED_SCORE_LIMIT
     time_major = isinstance(model.GRU_vf, StateReadoutGRU) and isinstance(model.GRU_af, StateReadoutGRU)
-    if not (edge_list or time_major):
+    gru = model.BiGRU
+    skip = bool(model.config.decoder_skip) and isinstance(gru, nn.GRU) and gru.num_layers == 1 and gru.batch_first and gru.bias
+    if not (edge_list or time_major or skip):
         return model, forms
     model = copy.deepcopy(model)
+    if skip:
+        model.BiGRU = SkipInputGRU(model.BiGRU, model.config.n_de)
+        forms["decoder"] = "skip_input"
     if edge_list:
         model.STGCN = EdgeListSTGCN(model.STGCN)
         forms["graph_convolution"] = "edge_list"

@@ -170,7 +170,8 @@ def test_edge_list_convolution_only_where_the_edge_scores_are_bounded() -> None:
             model.GRU_af.fill.weight.mul_(target / edge_score_bound(model))
             model.GRU_af.fill.bias.mul_(target / edge_score_bound(model))
         exported, forms = export_form(model)
-        assert forms == {"graph_convolution": "edge_list", "compensation": "time_major"} and exported is not model
+        assert forms == {"graph_convolution": "edge_list", "compensation": "time_major", "decoder": "skip_input"}
+        assert exported is not model
         with torch.no_grad():
             want = StageModule(model, "decode", list(calls))(*args)
             got = StageModule(exported, "decode", list(calls))(*args)
@@ -181,9 +182,12 @@ def test_edge_list_convolution_only_where_the_edge_scores_are_bounded() -> None:
         model.GRU_af.fill.weight.mul_(2.0)
         model.GRU_af.fill.bias.mul_(2.0)
     assert edge_score_bound(model) > UNSHIFTED_SCORE_LIMIT
-    assert export_form(model)[1] == {"graph_convolution": "slots", "compensation": "time_major"}
+    assert export_form(model)[1] == {"graph_convolution": "slots", "compensation": "time_major", "decoder": "skip_input"}
     legacy = STGNIT(ModelConfig(**VARIANTS["first_network"])).eval()
-    assert export_form(legacy) == (legacy, {"graph_convolution": "slots", "compensation": "as_trained"})
+    assert export_form(legacy)[1] == {"graph_convolution": "slots", "compensation": "as_trained",
+                                      "decoder": "skip_input" if legacy.config.decoder_skip else "as_trained"}
+    plain = STGNIT(ModelConfig(**{**VARIANTS["first_network"], "decoder_skip": False})).eval()
+    assert export_form(plain) == (plain, {"graph_convolution": "slots", "compensation": "as_trained", "decoder": "as_trained"})
 
 
 @pytest.mark.parametrize("bidirectional", [False, True])
@@ -207,3 +211,21 @@ def test_time_major_compensation_equals_the_trained_form(bidirectional: bool) ->
             got = StageModule(exported, stage, list(calls[stage]))(*args)
         for g, w in zip(got, want):
             np.testing.assert_allclose(g.numpy(), w.numpy(), atol=1e-6, rtol=0, err_msg=stage)
+
+
+@pytest.mark.parametrize("bidirectional", [False, True])
+def test_skip_input_gru_equals_the_gru(bidirectional: bool) -> None:
+    """The decoder's exported GRU (plain ops, the constant input columns projected once per row) gives ``nn.GRU``'s
+    outputs and last states, for 0, 1 and several rows. Breaks caught: gates in the wrong order, the hidden bias of
+    the new gate added before the reset, the reverse direction run forwards, the constant part taken per step."""
+    from stgnit_ros.learn.export import SkipInputGRU
+
+    torch.manual_seed(4)
+    gru = torch.nn.GRU(11, 8, batch_first=True, bidirectional=bidirectional)
+    form = SkipInputGRU(gru, 3)
+    for rows in (0, 1, 7):
+        x = torch.cat([torch.randn(rows, 12, 3), torch.randn(rows, 1, 8).expand(-1, 12, -1)], dim=-1)
+        with torch.no_grad():
+            (want, want_h), (got, got_h) = gru(x), form(x)
+        np.testing.assert_allclose(got.numpy(), want.numpy(), atol=1e-6, rtol=0)
+        np.testing.assert_allclose(got_h.numpy(), want_h.numpy(), atol=1e-6, rtol=0)
