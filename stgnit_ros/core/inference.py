@@ -37,8 +37,9 @@ NEIGHBOUR_FIELDS = ("edge_slot", "sender", "slot_mask")
 ROWS = "rows"
 OUTPUTS = {"nodes": ("nodes", "hidden"), "edges": ("edges",), "decode": ("paths", "logits")}
 #: Edges per ONNX Runtime call of the edge stage: each edge is encoded on its own, so chunks give the same values
-#: and bound the GRU's intermediates (about 10 MB per chunk) whatever the crowd.
-EDGE_CHUNK = 1024
+#: and bound the GRU's intermediates (about 2.5 MB per chunk) whatever the crowd. The GRU's gates of a chunk stay
+#: in the CPU cache: 256 edges cost about 8 % less CPU than 1024 in the edge stage (A/B at 200 pedestrians).
+EDGE_CHUNK = 256
 #: Allocations of at least this many bytes are memory-mapped (and so returned to the system when freed).
 MMAP_THRESHOLD = 1024 * 1024
 #: Free memory at the top of the heap is given back to the system only beyond this many bytes: the smaller buffers of
