@@ -7,3 +7,4 @@ train:
   max_minutes: 30
   ema_decay: 0.998
   sim_sensor_view: true
+  max_steps_per_epoch: 400

@@ -20,6 +20,8 @@ declare -A ARMS=(
   [K_agent_720]="--set model.agent_frame=true"  # with EPOCHS=6
   [L_agent_radius]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0"  # edge radius in every scene
 )
+# Every arm starts from the v2 network (config/train.yaml is the v3 recipe now) and changes what it names.
+V2="--set model.agent_frame=false --set model.edge_radius_min_pedestrians=24"
 SEEDS=${SEEDS:-"0 1"}
 for arm in "$@"; do
   for s in $SEEDS; do
@@ -27,7 +29,7 @@ for arm in "$@"; do
     [ -f "$out/summary.json" ] && continue
     # shellcheck disable=SC2086
     nice -n 15 .venv/bin/python -m stgnit_ros.tools.train --config config/train.yaml --dataset eth_ucy --test-scene hotel \
-      --out "$out" --seed "$s" --quiet ${ARMS[$arm]} \
+      --out "$out" --seed "$s" --quiet $V2 ${ARMS[$arm]} \
       --set train.epochs=${EPOCHS:-3} --set train.max_steps_per_epoch=120 --set train.lr_schedule=epochs --set train.ema_decay=0.0 \
       --set train.max_minutes=60 --set train.threads=1 > "$out.out" 2>&1
     mkdir -p docs/results/diag/v3_screen

@@ -106,7 +106,7 @@ def test_resolving_a_family() -> None:
     """Catches per-scene values, variants or overrides resolved wrongly, and an unknown scene or variant accepted."""
     loso = read_config_file(RECIPE_DIR / "loso.yaml")
     zara2 = resolve_recipe(loso, "zara2")
-    assert [st["train"].get("max_minutes") for st in zara2["stages"]] == [12, 23, 10, 10, 22]
+    assert [st["train"].get("max_minutes") for st in zara2["stages"]] == [22]
     assert zara2["stages"][-1]["train"]["sim_window_stride"] == 18 and zara2["train"]["sim_window_stride"] == 3
     assert zara2["model"] == resolve_recipe(read_config_file(RECIPE_DIR / "default.yaml"))["model"]
     quick = resolve_recipe(loso, "hotel", None, ["train.max_minutes=0.5", "model.num_modes=2"])
@@ -115,7 +115,9 @@ def test_resolving_a_family() -> None:
     ablations = read_config_file(RECIPE_DIR / "ablations.yaml")
     wo_clu = resolve_recipe(ablations, "univ", "wo_clu")
     assert wo_clu["name"] == "stgnit_wo_clu_univ" and wo_clu["ordering"]["enabled"] is False
-    assert wo_clu["stages"] == resolve_recipe(loso, "univ")["stages"]
+    # the ablations keep the earlier network's recipe, self-contained: five stages, not the leave-one-scene-out one
+    assert [st["train"].get("max_minutes") for st in wo_clu["stages"]] == [12, 23, 17, 10, 22]
+    assert wo_clu["model"]["agent_frame"] is False and zara2["model"]["agent_frame"] is True
     for bad in (lambda: resolve_recipe(loso, "all"), lambda: resolve_recipe(ablations, "hotel"),
                 lambda: resolve_recipe(ablations, "hotel", "wo_obs"), lambda: resolve_recipe(loso, "hotel", "wo_code")):
         with pytest.raises(ValueError):
