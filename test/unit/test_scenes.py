@@ -69,3 +69,14 @@ def test_concourse_groups_far_apart_stay_separate() -> None:
     labels = spatial_groups(pts, 50.0)
     assert np.bincount(labels).tolist() == [250, 250, 250, 250]
     np.testing.assert_array_equal(labels, _reference(pts, 50.0))
+
+
+def test_far_glitches_do_not_break_the_groups() -> None:
+    """Markers millions of kilometres away beside a crowd (more points than a brute-force search takes): each is a
+    group of its own and the crowd's groups are those it has alone. Breaks caught: cell keys that overflow int64."""
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        pts = rng.uniform(-60, 60, (150, 2))
+        far = rng.integers(0, 150, 6)
+        pts[far] = rng.uniform(-1e12, 1e12, (6, 2))
+        np.testing.assert_array_equal(spatial_groups(pts, 50.0), _reference(pts, 50.0))
