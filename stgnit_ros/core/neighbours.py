@@ -76,6 +76,16 @@ def distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt((diff * diff).sum(axis=-1))
 
 
+def compress_cells(coord: np.ndarray, gap: int) -> np.ndarray:
+    """``[N]`` int64 cell coordinates along one axis (``coord [N]``, whole numbers) with every gap of ``gap`` or more
+    between occupied coordinates shortened to ``gap``: cells less than ``gap`` apart (a stencil of that reach) keep
+    their offsets, cells farther apart stay so, and the coordinates span less than ``gap * N`` whatever the points'
+    spread (a glitch at 1e12 m cannot overflow the linear cell keys built from them)."""
+    values, inverse = np.unique(np.asarray(coord, dtype=np.float64), return_inverse=True)
+    compact = np.concatenate([[0.0], np.cumsum(np.minimum(np.diff(values), float(gap)))])
+    return compact[inverse.reshape(-1)].astype(np.int64)
+
+
 def cell_pairs(start_a: np.ndarray, count_a: np.ndarray, start_b: np.ndarray, count_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Every (index in a, index in b) of the cell pairs ``q``: ``start_a[q] + u`` x ``start_b[q] + v``."""
     tot = count_a * count_b
@@ -170,10 +180,11 @@ def pairs_within(points: np.ndarray, radius: float, groups: np.ndarray | None = 
         if groups is not None:
             keep &= groups[i] == groups[j]
         return np.stack([i[keep], j[keep]], axis=1).astype(np.int64)
-    cells = np.floor(points[:, :2] / radius).astype(np.int64)
+    cells = np.floor(points[:, :2] / radius)
     if groups is not None:  # groups far apart in cell space: no stencil reaches from one to another
-        span_x = int(cells[:, 0].max() - cells[:, 0].min()) + 3
-        cells[:, 0] = cells[:, 0] - cells[:, 0].min() + np.asarray(groups, dtype=np.int64) * span_x
+        x = compress_cells(cells[:, 0], 2)
+        cells[:, 0] = x + np.asarray(groups, dtype=np.int64) * (int(x.max()) + 3)
+    cells = np.stack([compress_cells(cells[:, k], 2) for k in range(2)], axis=1)
     order = np.lexsort((cells[:, 1], cells[:, 0]))
     sc = cells[order]
     change = np.ones(n, dtype=bool)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stgnit_ros.core.neighbours import cell_pairs, distances
+from stgnit_ros.core.neighbours import cell_pairs, compress_cells, distances
 from stgnit_ros.core.ordering import connected_labels
 
 #: Cell pairs with at most this many point pairs are tested all at once (vectorised); larger ones one at a time,
@@ -50,7 +50,7 @@ def _cell_components(points: np.ndarray, radius: float) -> np.ndarray:
     """``[N]`` a component id of each point (any numbering) of the graph of pairs within ``radius``."""
     n = len(points)
     side = radius / np.sqrt(2.0) * (1.0 - 1e-9)  # a cell's diagonal is below the radius: its points are all linked
-    cells = np.stack([_compress(np.floor(points[:, k] / side)) for k in range(2)], axis=1)
+    cells = np.stack([compress_cells(np.floor(points[:, k] / side), 3) for k in range(2)], axis=1)  # stencil reach 2
     order = np.lexsort((cells[:, 1], cells[:, 0]))
     sc = cells[order]
     change = np.ones(n, dtype=bool)
@@ -102,16 +102,6 @@ def _cell_components(points: np.ndarray, radius: float) -> np.ndarray:
     out = np.empty(n, dtype=np.int64)
     out[order] = comp[point_cell]
     return out
-
-
-def _compress(coord: np.ndarray) -> np.ndarray:
-    """``[N]`` int64 cell coordinates along one axis with every gap between occupied coordinates of 3 or more
-    shortened to 3: cells up to 2 apart (the stencil) keep their offsets, cells farther apart stay farther apart,
-    and the coordinates span at most ``3 N`` whatever the points' spread (a glitch at 1e12 m cannot overflow the
-    cell keys)."""
-    values, inverse = np.unique(coord, return_inverse=True)
-    compact = np.concatenate([[0.0], np.cumsum(np.minimum(np.diff(values), 3.0))])
-    return compact[inverse.reshape(-1)].astype(np.int64)
 
 
 def _box_distance(points: np.ndarray, other: np.ndarray) -> np.ndarray:

@@ -39,6 +39,21 @@ def test_pairs_within_equal_brute_force(n: int, dims: int) -> None:
         assert np.array_equal(got, got[np.lexsort((got[:, 1], got[:, 0]))])
 
 
+def test_pairs_within_with_far_glitches_equal_brute_force() -> None:
+    """Markers millions of kilometres away among more points than the brute-force path takes, alone and grouped by
+    step. Breaks caught: linear cell keys that overflow int64 (pairs of the crowd missed)."""
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        pts = rng.uniform(-60, 60, (150, 2))
+        pts[rng.integers(0, 150, 6)] = rng.uniform(-1e12, 1e12, (6, 2))
+        groups = rng.integers(0, 3, 150)
+        i, j = np.triu_indices(150, 1)
+        near = np.sqrt(((pts[i] - pts[j]) ** 2).sum(axis=1)) <= 4.0
+        np.testing.assert_array_equal(pairs_within(pts, 4.0), np.stack([i[near], j[near]], axis=1))
+        same = near & (groups[i] == groups[j])
+        np.testing.assert_array_equal(pairs_within(pts, 4.0, groups=groups), np.stack([i[same], j[same]], axis=1))
+
+
 def test_grid_index_query_equals_brute_force() -> None:
     rng = np.random.default_rng(4)
     base, query = rng.uniform(-6, 6, (300, 2)), rng.uniform(-7, 7, (250, 2))
