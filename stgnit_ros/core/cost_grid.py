@@ -66,7 +66,11 @@ def _disc(radius_cells: float) -> np.ndarray:
 def cost_grid(xy: np.ndarray, cost: np.ndarray, radius: np.ndarray, resolution: float, size_m: float) -> CostGrid:
     """The grid of points ``xy [N, 2]`` with costs ``cost [N]`` (0 .. 100) and radii ``radius [N]`` (m); see the module.
 
-    Vectorised: one scatter-max per distinct radius (the model's radius, and the stationary fallbacks').
+    Vectorised over the points: per distinct radius (the model's radius, and the stationary fallbacks'), the points
+    are reduced to one per cell (its largest cost), and each offset of the radius' disc of cells then raises the
+    cells it reaches (one gather, maximum and assignment per offset; within an offset the cells are distinct, so the
+    assignment is exact). The grid is padded by twice the largest disc, so no offset needs a bounds check; points
+    farther than one disc outside it cannot reach it and are left out.
     """
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     cost = np.asarray(cost, dtype=np.float64).reshape(-1)
@@ -84,16 +88,28 @@ def cost_grid(xy: np.ndarray, cost: np.ndarray, radius: np.ndarray, resolution: 
     origin = np.floor((centre - half) / resolution) * resolution
     shape = np.maximum(np.ceil((centre + half - origin) / resolution).astype(np.int64), 1)  # (W, H)
     w, h = int(shape[0]), int(shape[1])
-    flat = np.zeros(w * h, dtype=np.float64)
     cell = np.floor((xy - origin) / resolution).astype(np.int64)  # [N, 2] (ix, iy)
-    for r in np.unique(radius).tolist():
-        rows = np.flatnonzero(radius == r)
-        offsets = _disc(r / resolution + 1e-6)  # [M, 2]
-        c = (cell[rows, None, :] + offsets[None]).reshape(-1, 2)
-        v = np.repeat(cost[rows], len(offsets))
-        inside = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
-        np.maximum.at(flat, c[inside, 1] * w + c[inside, 0], v[inside])
-    values = np.clip(np.round(flat), 0, 100).astype(np.int8).reshape(h, w)
+    radii = np.unique(radius)
+    discs = [_disc(r / resolution + 1e-6) for r in radii.tolist()]  # each [M, 2]
+    reach_cells = max(int(np.abs(d).max()) for d in discs)
+    margin = 2 * reach_cells  # a reaching point's disc stays inside the padded grid
+    pw, ph = w + 2 * margin, h + 2 * margin
+    flat = np.zeros(pw * ph, dtype=np.float64)
+    reaches = ((cell >= -reach_cells) & (cell < shape + reach_cells)).all(axis=1)
+    key = (cell[:, 1] + margin) * pw + (cell[:, 0] + margin)  # [N] flat cell in the padded grid
+    for r, offsets in zip(radii.tolist(), discs):
+        rows = np.flatnonzero(reaches & (radius == r))
+        if not len(rows):
+            continue
+        order = np.argsort(key[rows], kind="stable")
+        k = key[rows][order]
+        start = np.flatnonzero(np.concatenate([[True], k[1:] != k[:-1]]))
+        k, v = k[start], np.maximum.reduceat(cost[rows][order], start)  # [U] distinct cells, their largest cost
+        for shift in (offsets[:, 1] * pw + offsets[:, 0]).tolist():
+            target = k + shift
+            flat[target] = np.maximum(flat[target], v)
+    inner = flat.reshape(ph, pw)[margin : margin + h, margin : margin + w]
+    values = np.clip(np.round(inner), 0, 100).astype(np.int8)
     return CostGrid(values, origin, float(resolution))
 
 

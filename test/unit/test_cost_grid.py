@@ -66,3 +66,60 @@ def test_the_grid_is_capped_in_size_and_aligned_to_its_resolution() -> None:
     assert grid.values.shape[1] <= 301 and grid.values.shape[0] <= 301
     np.testing.assert_allclose(np.round(grid.origin / 0.1) * 0.1, grid.origin, atol=1e-9)
     assert (grid.cost_at(xy[:3]) == 50).all()  # the window stays on the crowd
+
+
+def scatter_max_grid(xy: np.ndarray, cost: np.ndarray, radius: np.ndarray, resolution: float, size_m: float):
+    """The grid by its definition, written as plainly as possible: every point's disc of cells, one unbuffered
+    scatter-max (``np.maximum.at``) over all of them. Returns ``(values [H, W] int8, origin [2])``."""
+    from stgnit_ros.core.cost_grid import _disc
+
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    use = (cost > 0) & np.isfinite(xy).all(axis=1)
+    xy, cost, radius = xy[use], cost[use], radius[use]
+    if not len(xy):
+        return np.zeros((1, 1), dtype=np.int8), np.zeros(2)
+    reach = float(radius.max()) + resolution
+    lo, hi = xy.min(axis=0) - reach, xy.max(axis=0) + reach
+    centre = (lo + hi) / 2
+    wide = hi - lo > size_m
+    centre[wide] = np.median(xy[:, wide], axis=0)
+    half = np.minimum((hi - lo) / 2, size_m / 2)
+    origin = np.floor((centre - half) / resolution) * resolution
+    w, h = (int(v) for v in np.maximum(np.ceil((centre + half - origin) / resolution).astype(np.int64), 1))
+    flat = np.zeros(w * h)
+    cell = np.floor((xy - origin) / resolution).astype(np.int64)
+    for r in np.unique(radius).tolist():
+        rows = np.flatnonzero(radius == r)
+        offsets = _disc(r / resolution + 1e-6)
+        c = (cell[rows, None, :] + offsets[None]).reshape(-1, 2)
+        v = np.repeat(cost[rows], len(offsets))
+        inside = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+        np.maximum.at(flat, c[inside, 1] * w + c[inside, 0], v[inside])
+    return np.clip(np.round(flat), 0, 100).astype(np.int8).reshape(h, w), origin
+
+
+def test_the_grid_equals_the_plain_scatter_max_on_random_points() -> None:
+    """Catches, against the definition on random inputs (empty ones, zero and NaN costs, NaN and far points outside a
+    capped grid, several radii, radius 0, fine and coarse cells): a cell that keeps a smaller cost than the largest
+    reaching it (the per-cell reduction or an offset's assignment losing a point), a disc cut at the grid's edge or
+    wrapped into the next row (the padding), a point outside the grid whose disc reaches in but is left out."""
+    rng = np.random.default_rng(23)
+    for case in range(300):
+        n = int(rng.integers(0, 250)) if case else 0
+        xy = rng.normal(0.0, float(rng.choice([0.5, 4.0, 30.0])), (n, 2))
+        if n and case % 4 == 0:
+            xy[rng.integers(0, n, 2)] = [5e3, -5e3]  # far outliers: the grid is capped around the median
+        if n and case % 7 == 0:
+            xy[rng.integers(0, n)] = np.nan
+        cost = np.where(rng.random(n) < 0.2, 0.0, rng.random(n) * 98.0)
+        if n and case % 9 == 0:
+            cost[rng.integers(0, n)] = np.nan
+        radius = rng.choice([0.0, 0.3, 0.35, 0.8], n)
+        resolution = float(rng.choice([0.05, 0.1, 0.25]))
+        size_m = float(rng.choice([3.0, 30.0, 200.0]))
+        grid = cost_grid(xy, cost, radius, resolution, size_m)
+        values, origin = scatter_max_grid(xy, cost, radius, resolution, size_m)
+        assert grid.values.dtype == values.dtype and grid.values.shape == values.shape, case
+        assert np.array_equal(grid.values, values), case
+        assert np.array_equal(grid.origin, origin), case
+    assert cost_grid(np.zeros((0, 2)), np.zeros(0), np.zeros(0), 0.1, 30.0).values.shape == (1, 1)
