@@ -12,7 +12,8 @@ float rounding). The scene origin depends on the histories only, so every
 pedestrian has the same features in both passes; ``GRU_vf`` runs per node and
 ``GRU_af`` per pair of nodes, so the pedestrians' node embeddings and every
 pedestrian-pedestrian edge embedding of pass 1 are those of pass 2. Only the
-obstacle nodes and the pedestrian-obstacle edges are new; the ST-GCN, TECN and
+obstacle nodes and the pedestrian-obstacle edges are new (the scene graph too: pass 2 appends the obstacle
+nodes to pass 1's, :func:`with_obstacle_nodes`); the ST-GCN, TECN and
 decoder (cheap, and they see the new DBSCAN order) run again. The encoders run
 in input order; the nodes are put in DBSCAN order only for the decoder.
 """
@@ -28,7 +29,16 @@ from typing import Any
 import numpy as np
 
 from stgnit_ros.config import OrderingConfig, StgnitConfig
-from stgnit_ros.core.graph import GraphBatch, SceneGraph, build_scene, collate_arrays, node_rows, permute_nodes, permute_scene
+from stgnit_ros.core.graph import (
+    MOTION_FIELDS,
+    GraphBatch,
+    SceneGraph,
+    build_scene,
+    collate_arrays,
+    node_rows,
+    permute_nodes,
+    permute_scene,
+)
 from stgnit_ros.core.history import last_observed, prediction_condition
 from stgnit_ros.core.inference import Network, TorchNetwork, load_network
 from stgnit_ros.core.neighbours import connected_pairs, neighbour_slots
@@ -76,6 +86,19 @@ def shuffled_order(points: np.ndarray) -> np.ndarray:
     a permutation seeded by the scene itself, so the same scene always gets the same order."""
     seed = int(np.abs(np.nan_to_num(points)).sum() * 1000.0) % (2**32)
     return np.random.default_rng(seed).permutation(len(points))
+
+
+def with_obstacle_nodes(scene: SceneGraph, obstacles: np.ndarray) -> SceneGraph:
+    """``scene`` (pedestrians only, as :func:`build_scene` made it) with the static obstacle nodes ``obstacles [M, 2]``
+    (world) appended: equal, field by field, to ``build_scene`` of the same history and predict with ``obstacles``
+    (every node's fields are its own: the scene origin depends on the pedestrians only), without computing the
+    pedestrians' fields again."""
+    t_len = scene.features.shape[0]
+    extra = build_scene(np.zeros((t_len, 0, 2)), np.zeros(0, dtype=bool), obstacles, origin=scene.origin)
+    time_major = ("features", "codes")
+    joined = {name: np.concatenate([getattr(scene, name), getattr(extra, name)], axis=1 if name in time_major else 0)
+              for name in time_major + ("is_obstacle", "predict", "last_position", "last_velocity") + MOTION_FIELDS}
+    return SceneGraph(origin=scene.origin, future=None, **joined)
 
 
 @dataclass
@@ -278,12 +301,18 @@ class TwoPassPredictor:
         obstacles: list[np.ndarray | None],
         stage: str,
         reuse: tuple[Encodings, np.ndarray] | None = None,
-    ) -> tuple[list[tuple[np.ndarray, np.ndarray]], Encodings]:
+        base: list[SceneGraph] | None = None,
+    ) -> tuple[list[tuple[np.ndarray, np.ndarray]], Encodings, list[SceneGraph]]:
         """One batched pass: per scene (input order) ``[K, T_pred, N, 2]`` world paths and ``[K, N]``
-        mode probabilities (model order of the modes), and the pass's encodings."""
+        mode probabilities (model order of the modes), the pass's encodings and its scene graphs (input order).
+        ``base``: the pedestrians-only scenes of the same histories and predicts (pass 1's), which ``obstacles``
+        are appended to (:func:`with_obstacle_nodes`) instead of building each scene again."""
         tm = self.timings
         t = time.perf_counter()
-        scenes = [build_scene(h, p, o) for h, p, o in zip(histories, predicts, obstacles)]
+        if base is None:
+            scenes = [build_scene(h, p, o) for h, p, o in zip(histories, predicts, obstacles)]
+        else:
+            scenes = [with_obstacle_nodes(sc, o) for sc, o in zip(base, obstacles)]
         batch = collate_arrays(scenes)
         t1 = time.perf_counter()
         orders = [scene_order(h, self.config.ordering, o) for h, o in zip(histories, obstacles)]
@@ -317,7 +346,7 @@ class TwoPassPredictor:
         tm["graph"] += (t1 - t) + (t3 - t2) + (t5 - t4)
         tm["dbscan"] += t2 - t1
         tm[stage] += t4 - t3
-        return results, enc
+        return results, enc, scenes
 
     def predict_many(
         self,
@@ -345,7 +374,7 @@ class TwoPassPredictor:
             hs = histories[lo : lo + batch_size]
             ps = predicts[lo : lo + batch_size]
             gs = obstacle_nodes[lo : lo + batch_size]
-            first, enc = self._pass(hs, ps, [None] * len(hs), "pass1")
+            first, enc, first_scenes = self._pass(hs, ps, [None] * len(hs), "pass1")
             chosen = [np.zeros((0, 2))] * len(hs)
             t = time.perf_counter()
             if use_obstacles and self.config.obstacles.enabled:
@@ -357,9 +386,9 @@ class TwoPassPredictor:
             second_idx = [i for i, c in enumerate(chosen) if len(c)]
             final = list(first)
             if second_idx:
-                again, _ = self._pass(
+                again, _, _ = self._pass(
                     [hs[i] for i in second_idx], [ps[i] for i in second_idx], [chosen[i] for i in second_idx], "pass2",
-                    reuse=(enc, np.asarray(second_idx)),
+                    reuse=(enc, np.asarray(second_idx)), base=[first_scenes[i] for i in second_idx],
                 )
                 for i, paths in zip(second_idx, again):
                     final[i] = paths

@@ -158,3 +158,34 @@ def test_fast_gru_equals_the_loop(need_hidden: bool) -> None:
     with torch.no_grad():
         soft, _ = gru(emb, observed * 0.5)  # flags other than 0/1: the plain loop
     torch.testing.assert_close(soft, gru.reference(emb, observed * 0.5)[0])
+
+
+def test_pass_two_scenes_from_pass_one_equal_the_built_scenes_exactly() -> None:
+    """The second pass appends its obstacle nodes to the first pass's scene (``with_obstacle_nodes``) instead of
+    building the scene again: every field must equal ``build_scene`` of the same inputs bit for bit (so the network
+    sees the same inputs and the outputs are identical, not just close). Catches: a pedestrian field taken from the
+    wrong scene or node, an obstacle node with another origin, velocity, heading, fitted motion, code or dtype, a
+    missing field."""
+    from dataclasses import fields
+
+    from stgnit_ros.core.graph import build_scene
+    from stgnit_ros.core.predictor import with_obstacle_nodes
+
+    rng = np.random.default_rng(5)
+    hists = scenes(5) + [np.full((8, 3, 2), np.nan), scenes(1)[0][:, :0]]
+    hists[-2][:, 1] = [2.0, -1.0]  # one pedestrian standing still among never-seen ones
+    for k, hist in enumerate(hists):
+        predict = prediction_condition(hist)
+        for m in (0, 1, 7):
+            obstacles = rng.normal(0.0, 3.0, (m, 2))
+            if m:
+                obstacles[0] = build_scene(hist, predict).origin  # an obstacle at the origin: the fallback heading
+            want = build_scene(hist, predict, obstacles)
+            got = with_obstacle_nodes(build_scene(hist, predict), obstacles)
+            for f in fields(want):
+                a, b = getattr(want, f.name), getattr(got, f.name)
+                if a is None:
+                    assert b is None, (k, m, f.name)
+                    continue
+                assert a.dtype == b.dtype and a.shape == b.shape, (k, m, f.name)
+                np.testing.assert_array_equal(b, a, err_msg=f"scene {k}, {m} obstacles, {f.name}")
