@@ -182,29 +182,42 @@ class ObstacleNodes:
     def _select(self, pts: np.ndarray) -> np.ndarray:
         od = max(float(self.config.obstacle_distance), 1e-6)
         origin, cells = self._point_cells()
-        # Points whose cell is a path point's cell or one of its 8 neighbours (a raster of the map, made per call) ...
-        shape = cells.max(axis=0) + 3
-        pc = np.floor((pts - origin) / od).astype(np.int64) + 1
-        pc = pc[((pc >= 0) & (pc < shape)).all(axis=1)]
-        if len(pc) == 0:
+        # A raster of the map's cells of side od (made per call, two cells of margin): the points whose cell is a
+        # path point's cell or one of its 8 neighbours ...
+        shape = cells.max(axis=0) + 5
+        pc = np.floor((pts - origin) / od).astype(np.int64) + 2
+        inside = ((pc >= 0) & (pc < shape)).all(axis=1)
+        if not inside.any():
             return np.zeros((0, 2))
+        pc = np.where(inside[:, None], pc, 0)
         marked = np.zeros(shape, dtype=bool)
-        marked[pc[:, 0], pc[:, 1]] = True
-        near = np.zeros_like(marked)
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                near[max(dx, 0) : shape[0] + min(dx, 0), max(dy, 0) : shape[1] + min(dy, 0)] |= \
-                    marked[max(-dx, 0) : shape[0] + min(-dx, 0), max(-dy, 0) : shape[1] + min(-dy, 0)]
-        maybe = np.flatnonzero(near[cells[:, 0] + 1, cells[:, 1] + 1])
+        marked[pc[inside, 0], pc[inside, 1]] = True
+        maybe = np.flatnonzero(_dilated(marked, 1)[cells[:, 0] + 2, cells[:, 1] + 2])
         if len(maybe) == 0:
             return np.zeros((0, 2))
-        # ... then the exact nearest path point of each of them, within od.
+        # ... then the exact nearest path point of each of them, within od. Only path points within two cells of one
+        # of them can be (a pair within od is at most one cell apart; two leave room for rounding), so the others are
+        # left out of the search.
+        marked[:] = False
+        marked[cells[maybe, 0] + 2, cells[maybe, 1] + 2] = True
+        pts = pts[inside & _dilated(marked, 2)[pc[:, 0], pc[:, 1]]]
         _, iq, dist = GridIndex(pts, od).query(self.points[maybe], self.config.obstacle_distance)
         if len(iq) == 0:
             return np.zeros((0, 2))
-        first = np.lexsort((dist, iq))  # per point, its nearest path point first
-        keep = np.ones(len(first), dtype=bool)
-        keep[1:] = iq[first][1:] != iq[first][:-1]
-        cand, dist = maybe[iq[first][keep]], dist[first][keep]
+        nearest = np.full(len(maybe), np.inf)
+        np.minimum.at(nearest, iq, dist)  # per point, the distance of its nearest path point
+        hit = np.flatnonzero(nearest <= self.config.obstacle_distance)
+        cand, dist = maybe[hit], nearest[hit]
         order = np.lexsort((self.points[cand, 1], self.points[cand, 0], dist))
         return self.points[cand[order[: self.config.max_obstacle_nodes]]]
+
+
+def _dilated(marked: np.ndarray, reach: int) -> np.ndarray:
+    """``[H, W]`` bool: the cells of ``marked [H, W]`` and those within ``reach`` cells of one (both axes)."""
+    h, w = marked.shape
+    out = np.zeros_like(marked)
+    for dx in range(-reach, reach + 1):
+        for dy in range(-reach, reach + 1):
+            out[max(dx, 0) : h + min(dx, 0), max(dy, 0) : w + min(dy, 0)] |= \
+                marked[max(-dx, 0) : h + min(-dx, 0), max(-dy, 0) : w + min(-dy, 0)]
+    return out
