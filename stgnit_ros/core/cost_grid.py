@@ -69,7 +69,8 @@ def cost_grid(xy: np.ndarray, cost: np.ndarray, radius: np.ndarray, resolution: 
     Vectorised over the points: per distinct radius (the model's radius, and the stationary fallbacks'), the points
     are reduced to one per cell (its largest cost), and each offset of the radius' disc of cells then raises the
     cells it reaches (one gather, maximum and assignment per offset; within an offset the cells are distinct, so the
-    assignment is exact). The grid is padded by twice the largest disc, so no offset needs a bounds check; points
+    assignment is exact), on the rounded values (int8: rounding and the clip to 0..100 commute with the maximum).
+    The grid is padded by twice the largest disc, so no offset needs a bounds check; points
     farther than one disc outside it cannot reach it and are left out.
     """
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -94,7 +95,7 @@ def cost_grid(xy: np.ndarray, cost: np.ndarray, radius: np.ndarray, resolution: 
     reach_cells = max(int(np.abs(d).max()) for d in discs)
     margin = 2 * reach_cells  # a reaching point's disc stays inside the padded grid
     pw, ph = w + 2 * margin, h + 2 * margin
-    flat = np.zeros(pw * ph, dtype=np.float64)
+    flat = np.zeros(pw * ph, dtype=np.int8)
     reaches = ((cell >= -reach_cells) & (cell < shape + reach_cells)).all(axis=1)
     key = (cell[:, 1] + margin) * pw + (cell[:, 0] + margin)  # [N] flat cell in the padded grid
     for r, offsets in zip(radii.tolist(), discs):
@@ -105,11 +106,11 @@ def cost_grid(xy: np.ndarray, cost: np.ndarray, radius: np.ndarray, resolution: 
         k = key[rows][order]
         start = np.flatnonzero(np.concatenate([[True], k[1:] != k[:-1]]))
         k, v = k[start], np.maximum.reduceat(cost[rows][order], start)  # [U] distinct cells, their largest cost
+        v = np.clip(np.round(v), 0, 100).astype(np.int8)  # rounding and clipping are monotone: they commute with max
         for shift in (offsets[:, 1] * pw + offsets[:, 0]).tolist():
             target = k + shift
             flat[target] = np.maximum(flat[target], v)
-    inner = flat.reshape(ph, pw)[margin : margin + h, margin : margin + w]
-    values = np.clip(np.round(inner), 0, 100).astype(np.int8)
+    values = np.ascontiguousarray(flat.reshape(ph, pw)[margin : margin + h, margin : margin + w])
     return CostGrid(values, origin, float(resolution))
 
 

@@ -100,8 +100,9 @@ def scatter_max_grid(xy: np.ndarray, cost: np.ndarray, radius: np.ndarray, resol
 
 def test_the_grid_equals_the_plain_scatter_max_on_random_points() -> None:
     """Catches, against the definition on random inputs (empty ones, zero and NaN costs, NaN and far points outside a
-    capped grid, several radii, radius 0, fine and coarse cells): a cell that keeps a smaller cost than the largest
-    reaching it (the per-cell reduction or an offset's assignment losing a point), a disc cut at the grid's edge or
+    capped grid, costs above 100 and halves, several radii, radius 0, fine and coarse cells): a cell that keeps a
+    smaller cost than the largest reaching it (the per-cell reduction or an offset's assignment losing a point), a
+    value rounded or clipped otherwise than the plain grid's, a disc cut at the grid's edge or
     wrapped into the next row (the padding), a point outside the grid whose disc reaches in but is left out."""
     rng = np.random.default_rng(23)
     for case in range(300):
@@ -114,6 +115,10 @@ def test_the_grid_equals_the_plain_scatter_max_on_random_points() -> None:
         cost = np.where(rng.random(n) < 0.2, 0.0, rng.random(n) * 98.0)
         if n and case % 9 == 0:
             cost[rng.integers(0, n)] = np.nan
+        if n and case % 11 == 0:  # above the 0 .. 100 of the contract: clipped
+            cost[rng.integers(0, n, 2)] = [150.0, np.inf]
+        if n and case % 13 == 0:  # halves: rounded to even, as np.round does
+            cost[rng.integers(0, n, 3)] = [0.5, 1.5, 50.5]
         radius = rng.choice([0.0, 0.3, 0.35, 0.8], n)
         resolution = float(rng.choice([0.05, 0.1, 0.25]))
         size_m = float(rng.choice([3.0, 30.0, 200.0]))
