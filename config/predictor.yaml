@@ -30,7 +30,7 @@
     tick_delay_s: 0.1           # [dynamic] a tick predicts with the steps that ended this long before it (late detections still count)
     edge_radius: 4.0            # [dynamic] m: in crowded scenes, pairs farther apart than this at every step both are seen get no edge; 0 = none (docs/speed.md)
     obstacle_edge_radius: 2.0   # [dynamic] m: the same for pedestrian-obstacle pairs; 0 = as edge_radius
-    edge_radius_min_tracks: 24  # [dynamic] the radii apply from this many tracks in the window on; smaller scenes stay fully connected
+    edge_radius_min_tracks: 0   # [dynamic] the radii apply from this many tracks in the window on (0 = always, as trained); smaller scenes are fully connected
     global_frame: "map"         # frame of the histories and of every output (REP-105 map or odom); other frames via tf2, else counted
     max_latency_s: 1.5          # [dynamic] s: tolerated lag of detection stamps behind the clock; older ones are counted (stamp_too_late)
     publish_fallback: true      # [dynamic] tracks the model does not predict get a flagged fallback (ns "fallback", cloud source 1/2)

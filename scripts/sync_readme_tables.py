@@ -325,11 +325,15 @@ def block_training(repo: Path) -> list[str]:
     last = loso[0][1][-1]["train"]
     fds = sorted({cfg["ordering"]["fd"] for cfg, _ in loso} | {cfg_all["ordering"]["fd"]})
     strides = sorted({chain[-1]["train"]["sim_window_stride"] for _, chain in loso})
+    span = f"{min(minutes)}" if min(minutes) == max(minutes) else f"{min(minutes)}-{max(minutes)}"
+
+    def runs(n: int) -> str:
+        return "in one run (from scratch)" if n == 1 else f"over {n} warm-started runs"
     return [
         "Source: the recipes stored in `stgnit_ros/weights/*.pt` (`meta`, one entry per warm-started run). "
-        f"Training minutes behind the shipped weights, one CPU thread: {min(minutes)}-{max(minutes)} per "
-        f"leave-one-scene-out model over {len(loso[0][1])} warm-started runs, "
-        f"{sum(m['train']['max_minutes'] for m in chain_all)} for the default model over {len(chain_all)}. "
+        f"Training minutes behind the shipped weights, one CPU thread: {span} per "
+        f"leave-one-scene-out model {runs(len(loso[0][1]))}, "
+        f"{sum(m['train']['max_minutes'] for m in chain_all)} for the default model {runs(len(chain_all))}. "
         f"Their last run: dataset `{loso[0][1][-1]['dataset']}`, `train.sim_window_stride` "
         f"{', '.join(str(s) for s in strides)}, `train.sim_sensor_view` {str(last['sim_sensor_view']).lower()}, "
         f"`train.ema_decay` {last['ema_decay']}, lr {last['lr']}, batch {last['batch_size']}; "

@@ -1,6 +1,7 @@
 # The default model, stgnit_ros/weights/stgnit_all.pt (the node's model_path when empty): trained on every ETH/UCY
 # recording and the simulated training scenes. The v3 network: each pedestrian in its own frame (agent_frame), the
-# edge radii in every scene (edge_radius_min_pedestrians: 0), from scratch in one stage.
+# edge radii in every scene (edge_radius_min_pedestrians: 0), from scratch, then a second run warm-started from
+# the first (a fresh cosine schedule).
 #
 #   stgnit-train --config config/train/default.yaml --out runs/stgnit_all
 #
@@ -85,5 +86,7 @@ train:
   val_every: 1
   ema_decay: 0.0
 stages:
+  - dataset: eth_ucy+sim
+    train: {max_minutes: 25, ema_decay: 0.998, sim_sensor_view: true, max_steps_per_epoch: 400}
   - dataset: eth_ucy+sim
     train: {max_minutes: 25, ema_decay: 0.998, sim_sensor_view: true, max_steps_per_epoch: 400}

@@ -60,8 +60,8 @@ class ServiceConfig:
         2.0, "m: the same for pairs of a pedestrian and an obstacle node; 0 = as edge_radius (docs/speed.md)", 0.0, 100.0,
     )
     edge_radius_min_tracks: int = _param(
-        24, "the edge radii apply to scenes with at least this many tracks in the window; smaller ones stay fully "
-        "connected (docs/speed.md)", 0, 100000,
+        0, "the edge radii apply to scenes with at least this many tracks in the window, smaller ones are fully "
+        "connected; 0 = every scene, as the shipped models were trained (docs/speed.md)", 0, 100000,
     )
     global_frame: str = _param("map", "histories live and outputs are published in this frame (REP-105 'map' or 'odom'); "
                                "detections and maps in other frames are transformed with tf2 or counted")

@@ -315,7 +315,7 @@ def split_scenes(control: Run, tuned: Run) -> None:  # scene_split_m 50 -> 1.0 w
     assert all(r.scene_groups >= 4 for r in tuned.results()) and all(r.scene_groups == 1 for r in control.results())
 
 
-#: Above edge_radius_min_tracks (24); neighbours 3 m apart: within edge_radius (4 m) of the next, not of the one after,
+#: 30 walkers (above any edge_radius_min_tracks up to 30); neighbours 3 m apart: within edge_radius (4 m) of the next, not of the one after,
 #: and a walker's obstacle nodes (at the wall beside it) beyond obstacle_edge_radius (2 m) of the next walker.
 def latest_detection_history(control: Run, tuned: Run) -> None:  # history_sampling interpolate -> latest
     # detections made 0.15 s before the grid instants: 'latest' takes the step's latest detection as it is (0.12 m

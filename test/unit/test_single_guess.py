@@ -106,7 +106,9 @@ def test_one_mode_at_the_service_is_the_single_guess(tmp_path) -> None:
     np.testing.assert_allclose(one.paths[0], three.paths[0], atol=1e-6)
     # The network's own outputs on the same window: mode 0 published is raw mode 1 (the guess), whatever its probability.
     ok = prediction_condition(three.history)
-    raw, raw_p = raw_outputs(TwoPassPredictor.load(path), three.history, ok)  # the torch module of the same checkpoint
+    torch_pred = TwoPassPredictor.load(path)  # the torch module of the same checkpoint, with the service's edge limits
+    torch_pred.model.config = results[3][0].predictor.config.model
+    raw, raw_p = raw_outputs(torch_pred, three.history, ok)
     assert (np.argmax(raw_p[:, ok], axis=0) != 1).any()  # somewhere the guess is not the most probable: still first
     np.testing.assert_allclose(one.paths[0], raw[1][:, ok], atol=1e-5)
     np.testing.assert_allclose(one.probabilities[0], raw_p[1, ok], atol=1e-6)
