@@ -50,14 +50,7 @@ def _far_walker(d: float) -> tuple[np.ndarray, int]:
     return np.concatenate([np.repeat(GROUP[None], N_STEPS, axis=0), walker[:, None]], axis=1), 3
 
 
-@pytest.mark.parametrize(
-    "distance",
-    [
-        3.0,
-        pytest.param(10.0, marks=pytest.mark.xfail(strict=True, reason="shipped weights: minADE_3 0.39 m")),
-        pytest.param(20.0, marks=pytest.mark.xfail(strict=True, reason="shipped weights: minADE_3 1.13 m")),
-    ],
-)
+@pytest.mark.parametrize("distance", [3.0, 10.0, 20.0])
 def test_walker_far_from_a_standing_group(tmp_path: Path, distance: float) -> None:
     """Three people stand together and a fourth walks straight past at 1.2 m/s: the walker's minADE_3 <= 0.15 m at
     any distance from the group (constant velocity is exact). Catches inputs in absolute scene coordinates, where a
@@ -69,8 +62,8 @@ def test_walker_far_from_a_standing_group(tmp_path: Path, distance: float) -> No
 
 
 @pytest.mark.parametrize("speed", [
-    pytest.param(2.5, marks=pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.49 m")),
-    pytest.param(4.0, marks=pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.68 m")),
+    pytest.param(2.5, marks=pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.38 m")),
+    pytest.param(4.0, marks=pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.86 m")),
 ])
 def test_runner_is_not_slowed_down(tmp_path: Path, speed: float) -> None:
     """A lone runner on a straight line at 2.5 or 4 m/s: ADE_1 <= 0.25 m (constant velocity is exact)."""
@@ -79,7 +72,7 @@ def test_runner_is_not_slowed_down(tmp_path: Path, speed: float) -> None:
     assert figures["ade1"] <= 0.25
 
 
-@pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.60 m, 2.7 x LSCV's 0.22 m")
+@pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.56 m, 2.5 x LSCV's 0.22 m")
 def test_jittered_walker_is_smoothed(tmp_path: Path) -> None:
     """A straight walker at 1.2 m/s reported with 5 cm Gaussian jitter: the first path's ADE_1 <= 1.5 x that of a
     least-squares line through its last 4 observed steps (LSCV, on the same predictions)."""
@@ -98,7 +91,7 @@ def test_standing_person_with_jitter_stays(tmp_path: Path) -> None:
     assert figures["ade1"] <= 0.15
 
 
-@pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 1.36 m, 1.00 x constant velocity's")
+@pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 1.35 m, 0.99 x constant velocity's")
 def test_turn_is_continued(tmp_path: Path) -> None:
     """A walker on a 5 m circle at 1.2 m/s: ADE_1 <= 0.5 x constant velocity's (the history shows the curvature)."""
     ang = 1.2 * 0.4 / 5.0 * np.arange(60)
