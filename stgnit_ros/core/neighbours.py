@@ -163,6 +163,28 @@ class GridIndex:
         return idx[keep], iq[keep], dist[keep]
 
 
+def cell_runs(cells: np.ndarray, reach: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The points of integer ``cells [N, 2]`` sorted by cell, as runs: ``(order, start, count, key, span)``.
+
+    ``order [N]`` sorts the points by cell (lexicographic); the u-th occupied cell holds sorted points
+    ``start[u] : start[u] + count[u]``; ``key [U]`` (increasing) numbers each occupied cell on a grid of row
+    length ``span[1]`` padded by ``reach`` cells on every side, so that the cell ``(dx, dy)`` away (``|dx|, |dy| <=
+    reach``) has key ``key + dx * span[1] + dy``.
+    """
+    n = len(cells)
+    order = np.lexsort((cells[:, 1], cells[:, 0]))
+    sc = cells[order]
+    change = np.ones(n, dtype=bool)
+    change[1:] = (sc[1:] != sc[:-1]).any(axis=1)
+    start = np.flatnonzero(change)
+    count = np.diff(np.append(start, n))
+    ucell = sc[start]
+    lo = ucell.min(axis=0) - reach
+    span = ucell.max(axis=0) - lo + reach + 1
+    key = (ucell[:, 0] - lo[0]) * span[1] + (ucell[:, 1] - lo[1])
+    return order, start, count, key, span
+
+
 def pairs_within(points: np.ndarray, radius: float, groups: np.ndarray | None = None) -> np.ndarray:
     """``[E, 2]`` int64, every pair ``i < j`` of ``points [N, D]`` (finite, ``D >= 2``) at Euclidean
     distance ``<= radius`` (all ``D`` coordinates; the grid uses the first two), lexicographic.
@@ -185,16 +207,7 @@ def pairs_within(points: np.ndarray, radius: float, groups: np.ndarray | None = 
         x = compress_cells(cells[:, 0], 2)
         cells[:, 0] = x + np.asarray(groups, dtype=np.int64) * (int(x.max()) + 3)
     cells = np.stack([compress_cells(cells[:, k], 2) for k in range(2)], axis=1)
-    order = np.lexsort((cells[:, 1], cells[:, 0]))
-    sc = cells[order]
-    change = np.ones(n, dtype=bool)
-    change[1:] = (sc[1:] != sc[:-1]).any(axis=1)
-    start = np.flatnonzero(change)
-    count = np.diff(np.append(start, n))
-    ucell = sc[start]
-    lo = ucell.min(axis=0) - 1
-    span = ucell.max(axis=0) - lo + 2
-    key = (ucell[:, 0] - lo[0]) * span[1] + (ucell[:, 1] - lo[1])  # increasing (lexicographic cells)
+    order, start, count, key, span = cell_runs(cells, 1)
     out_i, out_j = [], []
     for dx, dy in _HALF_STENCIL:
         target = key + dx * span[1] + dy

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stgnit_ros.core.neighbours import cell_pairs, compress_cells, distances
+from stgnit_ros.core.neighbours import cell_pairs, cell_runs, compress_cells, distances
 from stgnit_ros.core.ordering import connected_labels
 
 #: Cell pairs with at most this many point pairs are tested all at once (vectorised); larger ones one at a time,
@@ -51,16 +51,7 @@ def _cell_components(points: np.ndarray, radius: float) -> np.ndarray:
     n = len(points)
     side = radius / np.sqrt(2.0) * (1.0 - 1e-9)  # a cell's diagonal is below the radius: its points are all linked
     cells = np.stack([compress_cells(np.floor(points[:, k] / side), 3) for k in range(2)], axis=1)  # stencil reach 2
-    order = np.lexsort((cells[:, 1], cells[:, 0]))
-    sc = cells[order]
-    change = np.ones(n, dtype=bool)
-    change[1:] = (sc[1:] != sc[:-1]).any(axis=1)
-    start = np.flatnonzero(change)
-    count = np.diff(np.append(start, n))
-    ucell = sc[start]
-    lo = ucell.min(axis=0) - 2
-    span = ucell.max(axis=0) - lo + 3
-    key = (ucell[:, 0] - lo[0]) * span[1] + (ucell[:, 1] - lo[1])  # increasing (lexicographic cells)
+    order, start, count, key, span = cell_runs(cells, 2)
     pts = points[order]  # sorted by cell: cell u holds pts[start[u] : start[u] + count[u]]
     cand_a, cand_b = [], []
     for dx, dy in _HALF_STENCIL:
