@@ -56,6 +56,23 @@ RECIPE = ["model.gru_hidden=16", "model.bigru_hidden=16", "model.mlp_hidden=16",
 #: gradient is zero up to round-off, which Adam turns into steps of +-lr that differ with the summation order. It is
 #: left out of the comparison of weights; the models' outputs (probabilities included) are compared instead.
 SHIFT_ONLY = {"ModeScorer.net.2.bias"}
+#: Predicted steps (the mode scorer reads each mode's 2 x T_PRED displacements after the pooled state).
+T_PRED = 12
+
+
+def mode_common(name: str, value: torch.Tensor) -> torch.Tensor:
+    """A mask of the mode scorer's weights that act alike on every mode: the first layer's bias and its columns for the
+    node's pooled decoder state (the same input for all K modes). Where a hidden unit's slope is the same for all K
+    modes their gradients cancel over the softmax up to round-off, and Adam's first steps turn that into steps of
+    up to +-lr that differ with the summation order (seen with the agent frame: 115 of 3584 weights, up to 5e-5, the
+    moving average within 1e-6). They are compared in the moving average, and through the outputs; the mode-specific
+    columns (the displacements) everywhere."""
+    mask = torch.zeros_like(value, dtype=torch.bool)
+    if name == "ModeScorer.net.0.bias":
+        mask[:] = True
+    elif name == "ModeScorer.net.0.weight":
+        mask[:, : value.shape[1] - 2 * T_PRED] = True
+    return mask
 
 
 def run_training(out_dir: Path) -> None:
@@ -119,7 +136,8 @@ def test_two_gloo_processes_train_as_one(tmp_path: Path, monkeypatch) -> None:
         for name, value in one[key].items():
             if name in SHIFT_ONLY:
                 continue
-            torch.testing.assert_close(two[key][name], value, atol=2e-5, rtol=0, msg=f"{key}: {name}")
+            keep = ~mode_common(name, value) if key == "state_dict" else torch.ones_like(value, dtype=torch.bool)
+            torch.testing.assert_close(two[key][name][keep], value[keep], atol=2e-5, rtol=0, msg=f"{key}: {name}")
             moved = max(moved, float((one["state_dict"][name] - init[name]).abs().max()))
     assert moved > 1e-3  # the steps did change the weights
     for key in ("state_dict", "ema_state_dict"):
