@@ -28,7 +28,8 @@ from stgnit_ros.data.eth_ucy import CONDITIONS, SCENES, Window, load_split, load
 #: The simulated test scenes (``--dataset sim``): ``stgnit_sim.pt`` if shipped, else the default ``stgnit_all.pt``.
 SIM_SCENE = "sim"
 SCENE_ORDER = [*SCENES, SIM_SCENE]
-MODELS = ("stgnit", "cvm", "cvm3", "cvm3_stop", "lscv", "lscv3", "stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu", "stgnit_no_stop")
+MODELS = ("stgnit", "cvm", "cvm3", "cvm3_stop", "lscv", "lscv3", "stgnit_wo_obs", "stgnit_wo_obs_stop", "stgnit_wo_code",
+          "stgnit_wo_clu", "stgnit_no_stop")
 #: The baselines: constant velocity (CVM, CVM-3), CVM-3 through the stop layer on scenes with a map (equal to CVM-3
 #: elsewhere), and the least-squares line through the last 4 observed steps (LSCV, LSCV-3 with CVM-3's angle).
 BASELINES = ("cvm", "cvm3", "cvm3_stop", "lscv", "lscv3")
@@ -189,9 +190,12 @@ def evaluate_scene(
                 nodes = obstacle_nodes(predictor, ws, use_obstacles=True)
                 raw = stgnit_predictions(predictor.without_stop_layer(), ws, use_obstacles=True, nodes=nodes)
                 preds = [stopped(pr, w.history, g) for w, pr, g in zip(ws, raw, nodes)]
-                for w, pr in zip(ws, raw):
+                for w, pr, g in zip(ws, raw, nodes):
                     if w.grid is not None:
                         score_window(tally, "stgnit_no_stop", cond, w, pr.paths)
+                        # the model without obstacle nodes (its first pass) through the same stop layer
+                        first = stopped(replace(pr, paths=pr.first_pass), w.history, g)
+                        score_window(tally, "stgnit_wo_obs_stop", cond, w, first.paths)
             else:
                 preds = stgnit_predictions(predictor, ws, use_obstacles=True)
             for w, pr in zip(ws, preds):

@@ -27,6 +27,7 @@ LABELS = {
     "lscv": "LSCV (least-squares line, last 4 steps)",
     "lscv3": "LSCV-3",
     "stgnit_wo_obs": "STGN-IT w/o obstacle nodes",
+    "stgnit_wo_obs_stop": "STGN-IT w/o obstacle nodes, through the stop layer",
     "stgnit_wo_code": "STGN-IT w/o observation codes",
     "stgnit_wo_clu": "STGN-IT w/o clustering",
     "stgnit_no_stop": "STGN-IT without the stop layer (learned steering only)",
@@ -168,6 +169,13 @@ def goal_rows(res: dict[str, Any]) -> list[tuple[str, str, bool]]:
         if a and c3:
             r = a["ade"] / c3["ade"]
             rows.append((f"sim `{cond}`: minADE_3 <= {SIM_CVM3_GOAL:.2f} x CVM-3", f"{r:.3f} x", r <= SIM_CVM3_GOAL))
+    # the obstacle nodes with the stop layer on in both arms: the full model against its first pass through the same layer
+    pairs = [(cell("stgnit", "p", sc), cell("stgnit_wo_obs_stop", "p", sc)) for sc in ("eth", "hotel")]
+    if all(full and wo for full, wo in pairs):
+        full_m, wo_m = (sum(p[k]["ade"] for p in pairs) / len(pairs) for k in (0, 1))
+        r = wo_m / full_m
+        rows.append((f"stop layer in both arms: {LABELS['stgnit_wo_obs']} >= 3 % worse than full on `p` (eth + hotel mean)",
+                     f"{wo_m:.3f} vs {full_m:.3f} ADE ({100 * (r - 1):+.1f} %)", r >= ABLATION_WORSE_GOAL))
     for model in ("stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu"):
         for scene, abl in models.get(model, {}).get("p", {}).items():
             full = cell("stgnit", "p", scene)
@@ -233,7 +241,7 @@ def render_markdown(res: dict[str, Any], meta: dict[str, Any]) -> str:
                 lines.append(f"| {c} | [{r['lo']:.1f}, {r['hi']:.1f}) | {r['n']} | {r['mean_probability']:.3f} | {r['top_is_best']:.3f} |")
     lines += ["", "## Ablations (minADE_3/minFDE_3)", "", "| scene | model | f | p |", "|---|---|---|---|"]
     for scene in scenes:
-        for model in ("stgnit", "stgnit_no_stop", "stgnit_wo_obs", "stgnit_wo_code", "stgnit_wo_clu"):
+        for model in ("stgnit", "stgnit_no_stop", "stgnit_wo_obs", "stgnit_wo_obs_stop", "stgnit_wo_code", "stgnit_wo_clu"):
             cells = [_fmt(res["models"].get(model, {}).get(c, {}).get(scene)) for c in ABLATION_CONDITIONS]
             if any(c != "n/a" for c in cells):
                 lines.append(f"| {scene} | {LABELS[model]} | " + " | ".join(cells) + " |")
