@@ -56,11 +56,9 @@ RECIPE = ["model.gru_hidden=16", "model.bigru_hidden=16", "model.mlp_hidden=16",
 #: gradient is zero up to round-off, which Adam turns into steps of +-lr that differ with the summation order. It is
 #: left out of the comparison of weights; the models' outputs (probabilities included) are compared instead.
 SHIFT_ONLY = {"ModeScorer.net.2.bias"}
-#: Predicted steps (the mode scorer reads each mode's 2 x T_PRED displacements after the pooled state).
-T_PRED = 12
 
 
-def mode_common(name: str, value: torch.Tensor) -> torch.Tensor:
+def mode_common(name: str, value: torch.Tensor, t_pred: int) -> torch.Tensor:
     """A mask of the mode scorer's weights that act alike on every mode: the first layer's bias and its columns for the
     node's pooled decoder state (the same input for all K modes). Where a hidden unit's slope is the same for all K
     modes their gradients cancel over the softmax up to round-off, and Adam's first steps turn that into steps of
@@ -71,7 +69,7 @@ def mode_common(name: str, value: torch.Tensor) -> torch.Tensor:
     if name == "ModeScorer.net.0.bias":
         mask[:] = True
     elif name == "ModeScorer.net.0.weight":
-        mask[:, : value.shape[1] - 2 * T_PRED] = True
+        mask[:, : value.shape[1] - 2 * t_pred] = True  # then each mode's 2 x t_pred displacements
     return mask
 
 
@@ -130,13 +128,14 @@ def test_two_gloo_processes_train_as_one(tmp_path: Path, monkeypatch) -> None:
     one, two = (torch.load(tmp_path / d / "last.pt", weights_only=False) for d in ("one", "two"))
     assert one["meta"]["processes"] == 1 and two["meta"]["processes"] == 2
     torch.manual_seed(0)
-    init = STGNIT(StgnitConfig.from_dict(one["config"]).model).state_dict()
+    model_cfg = StgnitConfig.from_dict(one["config"]).model
+    init = STGNIT(model_cfg).state_dict()
     moved = 0.0
     for key in ("state_dict", "ema_state_dict"):  # the moving average (validated, shipped) and the weights themselves
         for name, value in one[key].items():
             if name in SHIFT_ONLY:
                 continue
-            keep = ~mode_common(name, value) if key == "state_dict" else torch.ones_like(value, dtype=torch.bool)
+            keep = ~mode_common(name, value, model_cfg.t_pred) if key == "state_dict" else torch.ones_like(value, dtype=torch.bool)
             torch.testing.assert_close(two[key][name][keep], value[keep], atol=2e-5, rtol=0, msg=f"{key}: {name}")
             moved = max(moved, float((one["state_dict"][name] - init[name]).abs().max()))
     assert moved > 1e-3  # the steps did change the weights
