@@ -19,6 +19,9 @@ declare -A ARMS=(
   [J_v2_720]=""  # with EPOCHS=6
   [K_agent_720]="--set model.agent_frame=true"  # with EPOCHS=6
   [L_agent_radius]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0"  # edge radius in every scene
+  # lighter networks for the node's tick (the speed issue): the v3 network (L) with a smaller edge GRU / decoder Bi-GRU
+  [M_edge16]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.edge_gru_hidden=16"
+  [N_edge16_dec32]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.edge_gru_hidden=16 --set model.bigru_hidden=32"
 )
 # Every arm starts from the v2 network (config/train.yaml is the v3 recipe now) and changes what it names.
 V2="--set model.agent_frame=false --set model.edge_radius_min_pedestrians=24"

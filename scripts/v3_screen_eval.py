@@ -80,7 +80,9 @@ def main() -> None:
         out_file.write_text(json.dumps(res, indent=2))
         results[run.name] = res
         print(run.name, json.dumps(res), flush=True)
-    write_table(args.out.parent / "v3_screen.md", results, base)
+    for done in sorted(args.out.glob("*.eval.json")):  # arms scored earlier, whose runs are gone: still in the table
+        results.setdefault(done.name[: -len(".eval.json")], json.loads(done.read_text()))
+    write_table(args.out.parent / "v3_screen.md", dict(sorted(results.items())), base)
 
 
 def write_table(path: Path, results: dict, base: dict) -> None:

@@ -32,6 +32,9 @@ class ModelConfig:
     n_en: int = 9  # embedding size of features and codes
     n_de: int = 7  # output size of the time-extrapolator CNN
     gru_hidden: int = 64  # GRU_vf / GRU_af hidden size
+    #: Option: ``GRU_af``'s hidden size when not ``gru_hidden`` (None). The edge GRU runs once per edge and step,
+    #: and is most of the node's network time (docs/speed.md); a smaller one is a lighter edge encoder.
+    edge_gru_hidden: int | None = None
     bigru_hidden: int = 64  # decoder Bi-GRU hidden size
     mlp_hidden: int = 64  # decoder MLP width (3 layers)
     stgcn_kernel: int = 7  # temporal kernel of the ST-GCN

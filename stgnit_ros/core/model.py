@@ -317,16 +317,17 @@ class STGNIT(nn.Module):
         super().__init__()
         self.config = cfg = config or ModelConfig()
         c = cfg.n_en
+        edge_hidden = cfg.edge_gru_hidden or cfg.gru_hidden
         self.phi_ne = nn.Linear(4, c)
         self.phi_noe = nn.Linear(4, c)
         self.phi_ee = nn.Linear(4, c)
         self.phi_eoe = nn.Linear(4, c)
         if cfg.compensation == "paper":
             self.GRU_vf = StateReadoutGRU(c, cfg.gru_hidden, cfg.compensation_bidirectional)
-            self.GRU_af = StateReadoutGRU(c, cfg.gru_hidden, cfg.compensation_bidirectional)
+            self.GRU_af = StateReadoutGRU(c, edge_hidden, cfg.compensation_bidirectional)
         elif cfg.compensation == "fill":
             self.GRU_vf = GapFillGRU(c, cfg.gru_hidden)
-            self.GRU_af = GapFillGRU(c, cfg.gru_hidden)
+            self.GRU_af = GapFillGRU(c, edge_hidden)
         else:
             raise ValueError(f"compensation must be 'paper' or 'fill', got {cfg.compensation!r}")
         if cfg.adjacency == "channelled":

@@ -37,7 +37,19 @@ def test_nan_histories_give_finite_outputs_and_gradients():
     assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
 
 
-VARIANTS = [ModelConfig(use_codes=False), ModelConfig(compensation_bidirectional=True), LEGACY, ModelConfig(edge_message=False)]
+VARIANTS = [ModelConfig(use_codes=False), ModelConfig(compensation_bidirectional=True), LEGACY, ModelConfig(edge_message=False),
+            ModelConfig(edge_gru_hidden=16, bigru_hidden=32)]
+
+
+def test_the_edge_gru_size_is_its_own_option() -> None:
+    """Catches ``edge_gru_hidden`` resizing the node GRU too, or the default (None) changing the shipped layout."""
+    light, default = STGNIT(ModelConfig(edge_gru_hidden=16)), STGNIT(ModelConfig())
+    assert light.GRU_af.hidden == 16 and light.GRU_vf.hidden == 64
+    assert default.GRU_af.hidden == default.GRU_vf.hidden == 64
+    shapes = {k: v.shape for k, v in default.state_dict().items()}
+    assert {k: v.shape for k, v in STGNIT(ModelConfig(edge_gru_hidden=64)).state_dict().items()} == shapes
+    resized = {k for k, v in light.state_dict().items() if v.shape != shapes[k]}
+    assert resized and all(k.startswith("GRU_af.") for k in resized)
 
 
 @pytest.mark.parametrize("config", VARIANTS)
