@@ -21,6 +21,8 @@ declare -A ARMS=(
   [L_agent_radius]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0"  # edge radius in every scene
   # lighter networks for the node's tick (the speed issue): the v3 network (L) with a smaller edge GRU / decoder Bi-GRU
   [M_edge16]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.edge_gru_hidden=16"
+  # anchors on the modes other than the single guess (the guess decodes from the two-point velocity as in L)
+  [O_anchor_others]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.anchors=true --set model.anchor_lead=false"
   [N_edge16_dec32]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.edge_gru_hidden=16 --set model.bigru_hidden=32"
 )
 # Every arm starts from the v2 network (config/train.yaml is the v3 recipe now) and changes what it names.

@@ -114,6 +114,10 @@ class ModelConfig:
     anchor_learned: bool = False
     #: The anchors follow the fitted turn rate (constant turn rate instead of constant velocity).
     anchor_turn: bool = False
+    #: With ``anchors``: the lead mode (``guess_mode``, else 0) is anchored too. False: only the other modes start
+    #: from the fitted fan; the lead mode decodes from the t0 position (and the last velocity with
+    #: ``velocity_prior``) as without anchors.
+    anchor_lead: bool = True
     #: Which mode is the best one in the best-of-K loss and the mode cross-entropy: "ade", or "ade_fde"
     #: (smallest ADE + FDE).
     winner: str = "ade"

@@ -494,23 +494,32 @@ class STGNIT(nn.Module):
         and scaled here); the other arguments ``[R, 2]`` / ``[R]`` per decoded node. With ``anchors`` the
         paths are the fitted fan (:func:`core.motion.fan_paths_torch`, from the fitted t0 position) plus the
         summed residuals, else the summed displacements (+ the last velocity with ``velocity_prior``) from
-        the t0 position. Returns ``([R, T_pred, K, 2]`` paths, ``[R, T_pred, K, 2]`` their per-step
+        the t0 position; with ``anchors`` and not ``anchor_lead`` the lead mode the latter, the others the former. Returns ``([R, T_pred, K, 2]`` paths, ``[R, T_pred, K, 2]`` their per-step
         displacements as the mode scorer reads them: in the agent frame with ``agent_frame``).
         """
         cfg = self.config
         hd = heading[:, None, None, :]
         if cfg.agent_frame:
             disp = out_of_frame(disp, hd) * cfg.agent_scale
+        k = disp.shape[2]
         if cfg.anchors:
             turning = (turn, lag) if cfg.anchor_turn else (None, None)
-            paths = fan_paths_torch(fit_pos, fit_vel, self.anchor_angles.to(disp.dtype), cfg.t_pred, *turning) + torch.cumsum(disp, dim=1)
-            start = fit_pos
+            anchored = fan_paths_torch(fit_pos, fit_vel, self.anchor_angles.to(disp.dtype), cfg.t_pred, *turning) + torch.cumsum(disp, dim=1)
+            start = fit_pos[:, None, None, :].expand(-1, 1, k, -1)
+        if not cfg.anchors or not cfg.anchor_lead:
+            plain = disp + last_vel[:, None, None, :] if cfg.velocity_prior else disp
+            plain = torch.cumsum(plain, dim=1) + last_pos[:, None, None, :]
+            plain_start = last_pos[:, None, None, :].expand(-1, 1, k, -1)
+        if not cfg.anchors:
+            paths, start = plain, plain_start
+        elif not cfg.anchor_lead:  # the lead mode unanchored, the others on the fan
+            lead = torch.zeros(k, dtype=torch.bool, device=disp.device)
+            lead[cfg.guess_mode if cfg.guess_mode is not None else 0] = True
+            paths = torch.where(lead[None, None, :, None], plain, anchored)
+            start = torch.where(lead[None, None, :, None], plain_start, start)
         else:
-            if cfg.velocity_prior:
-                disp = disp + last_vel[:, None, None, :]
-            paths = torch.cumsum(disp, dim=1) + last_pos[:, None, None, :]
-            start = last_pos
-        full = torch.cat([start[:, None, None, :].expand(-1, 1, paths.shape[2], -1), paths], dim=1)
+            paths = anchored
+        full = torch.cat([start, paths], dim=1)
         steps = full[:, 1:] - full[:, :-1]  # torch.diff with the start prepended (no ONNX op for diff)
         if cfg.agent_frame:
             steps = into_frame(steps, hd) / cfg.agent_scale

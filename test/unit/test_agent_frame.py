@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from stgnit_ros.config import ModelConfig
+from stgnit_ros.core.baselines import cvm
 from stgnit_ros.core.graph import MOTION_FIT_STEPS, GraphBatch, build_scene, collate
 from stgnit_ros.core.history import prediction_condition
 from stgnit_ros.core.model import STGNIT
@@ -135,6 +136,26 @@ def test_anchored_modes_are_the_fitted_fan_when_the_residual_head_is_zero(agent_
     for k, angle in enumerate((theta, 0.0, -theta)):
         want = extrapolate(fit, cfg.t_pred, angle, use_turn=turn)
         np.testing.assert_allclose(got[k][:, ok], want[:, ok], atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("agent_frame", [False, True])
+def test_without_an_anchored_lead_the_lead_mode_is_constant_velocity(agent_frame: bool) -> None:
+    """``anchor_lead: false``: with the residual head zero the lead mode (the single guess's slot) is constant
+    velocity from the last observation (the velocity prior) and the other modes are the fitted fan. Catches the
+    lead mode left on the fan, the fan moved off the other modes, or a lead path from the fitted t0 position."""
+    cfg = ModelConfig(agent_frame=agent_frame, anchors=True, anchor_lead=False, anchor_angle_deg=12.0, guess_mode=1,
+                      velocity_prior=True)
+    torch.manual_seed(1)
+    model = STGNIT(cfg).eval()
+    hist, _ = _scene(seed=5)
+    hist[2:6, 4] = hist[2:6, 4] + np.array([0.0, 0.3]) * np.arange(4)[:, None] ** 2 / 9  # a curving track
+    got = _world_paths(model, hist, OBSTACLES)
+    ok = prediction_condition(hist)
+    fit = fit_motion(hist, last_observed=MOTION_FIT_STEPS)
+    np.testing.assert_allclose(got[1][:, ok], cvm(hist, cfg.t_pred)[0][:, ok], atol=1e-5, rtol=0)
+    for k, angle in ((0, np.deg2rad(12.0)), (2, -np.deg2rad(12.0))):
+        np.testing.assert_allclose(got[k][:, ok], extrapolate(fit, cfg.t_pred, angle)[:, ok], atol=1e-5, rtol=0)
+    assert np.abs(got[1][:, ok] - extrapolate(fit, cfg.t_pred, 0.0)[:, ok]).max() > 1e-3  # the two leads differ here
 
 
 def test_learned_anchor_angles_train_and_start_at_the_fan() -> None:

@@ -34,9 +34,10 @@ VARIANTS = {
     "agent_frame_anchors": {"agent_frame": True, "anchors": True, "anchor_learned": True, "anchor_turn": True,
                             "edge_radius": 4.0, "obstacle_edge_radius": 2.0},
     "first_network": {**LEGACY_MODEL, "edge_radius": 3.0},
-    # the lighter network measured for the node's tick (docs/results/diag/light_network.md): smaller edge GRU, Bi-GRU
+    # the lighter network measured for the node's tick (docs/results/diag/light_network.md): smaller edge GRU, Bi-GRU;
+    # with anchors on the modes other than the single guess
     "light": {"agent_frame": True, "edge_gru_hidden": 16, "bigru_hidden": 32, "edge_radius": 4.0, "obstacle_edge_radius": 2.0,
-              "guess_mode": 1, "velocity_prior": True},
+              "guess_mode": 1, "velocity_prior": True, "anchors": True, "anchor_lead": False},
 }
 
 
