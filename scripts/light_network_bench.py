@@ -6,6 +6,8 @@ arithmetic does not depend on their values), exported to ONNX as the shipped one
 constant velocity in the same run. Usage::
 
     .venv/bin/python scripts/light_network_bench.py --out docs/results/diag/light_network.json [--n 50,200] [--ticks 60]
+
+writes the JSON and the table of ``docs/results/diag/light_network.md`` (the text after its ``<!-- notes -->`` line kept).
 """
 
 from __future__ import annotations
@@ -78,6 +80,26 @@ def main() -> None:
     machine = {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "load_average": os.getloadavg(),
                "time": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), "threads": 1, "map": True, "ticks": args.ticks}
     args.out.write_text(json.dumps({"machine": machine, "rows": rows}, indent=1) + "\n")
+    write_table(args.out.with_suffix(".md"), args.out, machine, rows)
+
+
+def write_table(path: Path, source: Path, machine: dict, rows: list[dict]) -> None:
+    """The Markdown table of ``rows`` (above the notes of ``path``, which are kept)."""
+    load = ", ".join(f"{x:.2f}" for x in machine["load_average"])
+    lines = ["# Lighter networks for the node's tick", "",
+             f"Source: `{source}` (`scripts/light_network_bench.py`). {machine['cpu']}, {machine['cores']} cores, "
+             f"{machine['time']}, load average {load}; one thread, with the map, {machine['ticks']} "
+             "ticks per row; p50 / p99 ms of one timer tick end to end; network: both passes' network time, p50.", "",
+             "| pedestrians | network | parameters | STGN-IT p50 / p99 | network p50 | CVM p50 / p99 | x CVM (p50 / p99) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['n']} | {r['variant']} | {r['parameters']} | {r['p50_ms']:.1f} / {r['p99_ms']:.1f} | "
+                     f"{r['network_p50_ms']:.1f} | {r['cvm_p50_ms']:.1f} / {r['cvm_p99_ms']:.1f} | "
+                     f"{r['p50_ms'] / r['cvm_p50_ms']:.1f}x / {r['p99_ms'] / r['cvm_p99_ms']:.1f}x |")
+    text = path.read_text() if path.exists() else ""
+    marker = "<!-- notes -->"
+    notes = text.split(marker, 1)[1] if marker in text else "\n"
+    path.write_text("\n".join(lines) + "\n\n" + marker + notes)
 
 
 if __name__ == "__main__":

@@ -106,7 +106,7 @@ def test_resolving_a_family() -> None:
     """Catches per-scene values, variants or overrides resolved wrongly, and an unknown scene or variant accepted."""
     loso = read_config_file(RECIPE_DIR / "loso.yaml")
     zara2 = resolve_recipe(loso, "zara2")
-    assert [st["train"].get("max_minutes") for st in zara2["stages"]] == [22]
+    assert [st["train"].get("max_minutes") for st in zara2["stages"]] == [22, 18]
     assert zara2["stages"][-1]["train"]["sim_window_stride"] == 18 and zara2["train"]["sim_window_stride"] == 3
     assert zara2["model"] == resolve_recipe(read_config_file(RECIPE_DIR / "default.yaml"))["model"]
     quick = resolve_recipe(loso, "hotel", None, ["train.max_minutes=0.5", "model.num_modes=2"])
@@ -115,9 +115,12 @@ def test_resolving_a_family() -> None:
     ablations = read_config_file(RECIPE_DIR / "ablations.yaml")
     wo_clu = resolve_recipe(ablations, "univ", "wo_clu")
     assert wo_clu["name"] == "stgnit_wo_clu_univ" and wo_clu["ordering"]["enabled"] is False
-    # the ablations keep the earlier network's recipe, self-contained: five stages, not the leave-one-scene-out one
-    assert [st["train"].get("max_minutes") for st in wo_clu["stages"]] == [12, 23, 17, 10, 22]
-    assert wo_clu["model"]["agent_frame"] is False and zara2["model"]["agent_frame"] is True
+    # the ablations are the leave-one-scene-out network and its first stage only (compared with that stage)
+    assert [st["train"].get("max_minutes") for st in wo_clu["stages"]] == [22]
+    assert wo_clu["stages"][0] == zara2["stages"][0]
+    assert wo_clu["model"] == zara2["model"] and wo_clu["model"]["agent_frame"] is True
+    wo_code = resolve_recipe(ablations, "hotel", "wo_code")
+    assert wo_code["model"] == {**zara2["model"], "use_codes": False} and wo_code["ordering"] == zara2["ordering"]
     for bad in (lambda: resolve_recipe(loso, "all"), lambda: resolve_recipe(ablations, "hotel"),
                 lambda: resolve_recipe(ablations, "hotel", "wo_obs"), lambda: resolve_recipe(loso, "hotel", "wo_code")):
         with pytest.raises(ValueError):
