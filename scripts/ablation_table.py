@@ -14,6 +14,8 @@ import argparse
 import json
 from pathlib import Path
 
+from stgnit_ros.learn.report_file import write_keeping_notes
+
 ABLATIONS = {"stgnit_wo_code": "w/o code", "stgnit_wo_clu": "w/o clu"}
 
 
@@ -42,15 +44,12 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     rows = table(json.loads(args.stage1.read_text()), json.loads(args.shipped.read_text()))
-    text = args.out.read_text() if args.out.exists() else ""
-    marker = "<!-- notes -->"
-    notes = text.split(marker, 1)[1] if marker in text else "\n"
     head = ["# The v3 ablations at the full model's budget", "",
             f"Source: `{args.stage1}` (the full model's first stage), `{args.shipped}` (the ablations, the shipped full "
             "model); `scripts/ablation_table.py`. minADE_3/minFDE_3 in metres, full pipeline (two passes, stop layer "
             "where the scene has a map); gap: the ablation's minADE_3 against the full model's first stage, both 22 "
             "minutes from scratch with the same recipe.", ""]
-    args.out.write_text("\n".join(head + rows) + "\n\n" + marker + notes)
+    write_keeping_notes(args.out, head + rows)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from stgnit_ros.config import StgnitConfig
 from stgnit_ros.core.model import STGNIT
 from stgnit_ros.core.predictor import save_checkpoint
 from stgnit_ros.learn.export import export_checkpoint
+from stgnit_ros.learn.report_file import write_keeping_notes
 from stgnit_ros.weights import weights_dir
 
 #: name -> model settings changed from the shipped default model's
@@ -96,10 +97,7 @@ def write_table(path: Path, source: Path, machine: dict, rows: list[dict]) -> No
         lines.append(f"| {r['n']} | {r['variant']} | {r['parameters']} | {r['p50_ms']:.1f} / {r['p99_ms']:.1f} | "
                      f"{r['network_p50_ms']:.1f} | {r['cvm_p50_ms']:.1f} / {r['cvm_p99_ms']:.1f} | "
                      f"{r['p50_ms'] / r['cvm_p50_ms']:.1f}x / {r['p99_ms'] / r['cvm_p99_ms']:.1f}x |")
-    text = path.read_text() if path.exists() else ""
-    marker = "<!-- notes -->"
-    notes = text.split(marker, 1)[1] if marker in text else "\n"
-    path.write_text("\n".join(lines) + "\n\n" + marker + notes)
+    write_keeping_notes(path, lines)
 
 
 if __name__ == "__main__":

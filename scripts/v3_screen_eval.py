@@ -21,6 +21,7 @@ from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
 from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.data.eth_ucy import default_data_root, load_split
 from stgnit_ros.learn.evaluation import baseline_paths, condition_windows, obstacle_nodes
+from stgnit_ros.learn.report_file import write_keeping_notes
 
 CONDS = ("p", "p+jitter")
 ANGLE = np.deg2rad(16.0)
@@ -135,10 +136,7 @@ def write_table(path: Path, results: dict, base: dict) -> None:
         lines.append(f"| {name} | {p['ade']:.3f}/{p['fde']:.3f} | {p['ade1']:.3f}/{p['fde1']:.3f} | {j['ade']:.3f}/{j['fde']:.3f} | "
                      f"{j['ade1']:.3f}/{j['fde1']:.3f} |")
     lines.append(f"\nScored pedestrians: {bp['cvm']['n']} per condition.")
-    text = path.read_text() if path.exists() else ""
-    marker = "<!-- notes -->"
-    notes = text.split(marker, 1)[1] if marker in text else "\n"
-    path.write_text("\n".join(lines) + "\n\n" + marker + notes)
+    write_keeping_notes(path, lines)
 
 
 if __name__ == "__main__":

@@ -494,7 +494,8 @@ class STGNIT(nn.Module):
         and scaled here); the other arguments ``[R, 2]`` / ``[R]`` per decoded node. With ``anchors`` the
         paths are the fitted fan (:func:`core.motion.fan_paths_torch`, from the fitted t0 position) plus the
         summed residuals, else the summed displacements (+ the last velocity with ``velocity_prior``) from
-        the t0 position; with ``anchors`` and not ``anchor_lead`` the lead mode the latter, the others the former. Returns ``([R, T_pred, K, 2]`` paths, ``[R, T_pred, K, 2]`` their per-step
+        the t0 position; with ``anchors`` and not ``anchor_lead`` the lead mode the latter, the others the
+        former. Returns ``([R, T_pred, K, 2]`` paths, ``[R, T_pred, K, 2]`` their per-step
         displacements as the mode scorer reads them: in the agent frame with ``agent_frame``).
         """
         cfg = self.config
@@ -504,7 +505,8 @@ class STGNIT(nn.Module):
         k = disp.shape[2]
         if cfg.anchors:
             turning = (turn, lag) if cfg.anchor_turn else (None, None)
-            anchored = fan_paths_torch(fit_pos, fit_vel, self.anchor_angles.to(disp.dtype), cfg.t_pred, *turning) + torch.cumsum(disp, dim=1)
+            fan = fan_paths_torch(fit_pos, fit_vel, self.anchor_angles.to(disp.dtype), cfg.t_pred, *turning)
+            anchored = fan + torch.cumsum(disp, dim=1)
             start = fit_pos[:, None, None, :].expand(-1, 1, k, -1)
         if not cfg.anchors or not cfg.anchor_lead:
             plain = disp + last_vel[:, None, None, :] if cfg.velocity_prior else disp
