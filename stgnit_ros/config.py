@@ -122,9 +122,14 @@ class ModelConfig:
     #: (smallest ADE + FDE).
     winner: str = "ade"
 
+    @property
+    def lead_mode(self) -> int:
+        """The mode published first when it is not the most likely: ``guess_mode``, else 0."""
+        return self.guess_mode if self.guess_mode is not None else 0
+
     def anchor_angles(self) -> list[float]:
-        """Radians of each mode's anchor: 0 for the lead mode (``guess_mode``, else 0), then +-a, +-2a, ..."""
-        lead = self.guess_mode if self.guess_mode is not None else 0
+        """Radians of each mode's anchor: 0 for the lead mode (:attr:`lead_mode`), then +-a, +-2a, ..."""
+        lead = self.lead_mode
         a = math.radians(self.anchor_angle_deg)
         others = [a * (1 + i // 2) * (1 if i % 2 == 0 else -1) for i in range(self.num_modes - 1)]
         return others[:lead] + [0.0] + others[lead:]

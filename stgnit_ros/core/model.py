@@ -516,7 +516,7 @@ class STGNIT(nn.Module):
             paths, start = plain, plain_start
         elif not cfg.anchor_lead:  # the lead mode unanchored, the others on the fan
             lead = torch.zeros(k, dtype=torch.bool, device=disp.device)
-            lead[cfg.guess_mode if cfg.guess_mode is not None else 0] = True
+            lead[cfg.lead_mode] = True
             paths = torch.where(lead[None, None, :, None], plain, anchored)
             start = torch.where(lead[None, None, :, None], plain_start, start)
         else:
