@@ -22,6 +22,7 @@
     use_obstacles: true         # [dynamic] second pass with obstacle nodes from the map
     use_clustering: true        # [dynamic] DBSCAN node order (as trained)
     stop_at_obstacles: true     # [dynamic] end second-pass paths before the first occupied cell; false = the network's own paths
+    smooth_history: true        # [dynamic] smooth each track's history before the network (its own jitter as noise; clean tracks unchanged)
     occupied_threshold: 65      # [dynamic] OccupancyGrid cells >= this are obstacles; -1 (unknown) is free
     stale_timeout_s: 3.2        # [dynamic] tracks unseen this long are forgotten
     max_tracks: 500             # tracks held at most; when full, new tracks replace unconfirmed ones, never established ones

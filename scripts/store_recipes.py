@@ -1,4 +1,5 @@
-"""Write each shipped checkpoint's training recipe into its metadata (``meta["recipe"]``), weights untouched.
+"""Write each shipped checkpoint's training recipe into its metadata (``meta["recipe"]``) and the recipe's run-time
+settings into its config (the trained settings kept in ``meta["trained_config"]``), weights untouched.
 
 Usage::
 
@@ -28,7 +29,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from stgnit_ros.config import StgnitConfig  # noqa: E402
-from stgnit_ros.learn.recipe import find_recipe, history_mismatches  # noqa: E402
+from stgnit_ros.learn.recipe import find_recipe, history_mismatches, shipped_config, stage_settings  # noqa: E402
 from stgnit_ros.weights import weights_dir  # noqa: E402
 
 DIGESTS = REPO / "test" / "data" / "shipped_weights_sha256.json"
@@ -61,9 +62,9 @@ def main() -> int:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
         recipe = find_recipe(path.stem)
         problems = history_mismatches(recipe, ckpt["meta"])
-        if StgnitConfig.from_dict(ckpt["config"], checkpoint=True) != StgnitConfig.from_dict(
-                {s: recipe[s] for s in ("model", "ordering", "obstacles")}):
-            problems.append("the checkpoint's settings differ from the recipe's model/ordering/obstacles")
+        trained = ckpt["meta"].get("trained_config", ckpt["config"])
+        if StgnitConfig.from_dict(trained, checkpoint=True) != stage_settings(recipe, 0)[0]:
+            problems.append("the checkpoint's trained settings differ from the recipe's model/ordering/obstacles")
         digest = weights_sha256(ckpt["state_dict"])
         if path.name in digests and digests[path.name] != digest:
             problems.append(f"weights differ from {DIGESTS.name}")
@@ -81,10 +82,14 @@ def main() -> int:
     grown = 0
     for path, ckpt, recipe in plans:
         stored = {**recipe, "stage": len(recipe["stages"])}
-        if ckpt["meta"].get("recipe") == stored:
+        shipped = shipped_config(recipe).to_dict()
+        if ckpt["meta"].get("recipe") == stored and StgnitConfig.from_dict(ckpt["config"], checkpoint=True).to_dict() == shipped:
             continue
         old_sha, old_size = file_sha256(path), path.stat().st_size
         ckpt["meta"]["recipe"] = stored
+        if recipe["run_time"]:  # the run-time settings written in, the trained ones kept
+            ckpt["meta"].setdefault("trained_config", ckpt["config"])
+        ckpt["config"] = shipped
         torch.save(ckpt, path)
         again = torch.load(path, map_location="cpu", weights_only=False)
         if weights_sha256(again["state_dict"]) != digests[path.name] or again["meta"]["recipe"] != stored:

@@ -138,6 +138,9 @@ def block_accuracy_ratios(repo: Path) -> list[str]:
         j = m["stgnit"]["p+jitter"]["avg"]
         extra.append(f"`p+jitter` (5 cm on the histories) {ratio(j['ade'], m['lscv3']['p+jitter']['avg']['ade'])} x LSCV-3 "
                      f"(minADE_3), first path {ratio(j['ade1'], m['lscv']['p+jitter']['avg']['ade'])} x LSCV (ADE_1)")
+    if "cvm3_smooth" in m:  # the baselines given the histories the network sees (smooth_history)
+        extra.append("against CVM-3 on the same smoothed histories: " + ", ".join(
+            f"`{c}` {ratio(m['stgnit'][c]['avg']['ade'], m['cvm3_smooth'][c]['avg']['ade'])}" for c in (*CONDITIONS, "p+jitter")))
     per_scene = ", ".join(f"{sc} {ratio(m['stgnit']['p'][sc]['ade1'], m['cvm']['p'][sc]['ade'])}" for sc in SCENES)
     io = ev["inside_obstacles"]["hotel"]
     shares = "; ".join(

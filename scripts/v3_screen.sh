@@ -24,10 +24,13 @@ declare -A ARMS=(
   # anchors on the modes other than the single guess (the guess decodes from the two-point velocity as in L)
   [O_anchor_others]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.anchors=true --set model.anchor_lead=false"
   [N_edge16_dec32]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.edge_gru_hidden=16 --set model.bigru_hidden=32"
+  # N with the node GRU and the decoder MLP at 32 as well (every width halved but the embeddings)
+  [P_all32_edge16]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.gru_hidden=32 --set model.edge_gru_hidden=16 --set model.bigru_hidden=32 --set model.mlp_hidden=32"
 )
 # Every arm starts from the v2 network (config/train.yaml is the v3 recipe now) and changes what it names.
 V2="--set model.agent_frame=false --set model.edge_radius_min_pedestrians=24"
 SEEDS=${SEEDS:-"0 1"}
+mkdir -p runs/v3_screen
 for arm in "$@"; do
   for s in $SEEDS; do
     out=runs/v3_screen/${arm}_s$s

@@ -104,6 +104,21 @@ class ModelConfig:
     agent_frame: bool = False
     #: Metres of one unit of the agent frame (about a step's typical displacement).
     agent_scale: float = 0.5
+    #: Our option, speed-normalised agent frames (with ``agent_frame``): a pedestrian whose fitted displacement
+    #: per step exceeds this (metres per step; 0.5 = 1.25 m/s at 2.5 Hz) gets a unit of ``agent_scale`` times
+    #: its fitted speed over this, so a runner's features, its edges and its decoded displacements look like
+    #: those of a walker at this speed (runners are rare in the training data and were slowed down). Slower
+    #: pedestrians and obstacle nodes keep ``agent_scale``. None: every node ``agent_scale``.
+    agent_speed_cap: float | None = None
+    #: Our option, smoothed histories (:mod:`core.smoothing`): each track's observed positions replaced by their
+    #: constant-velocity Kalman / RTS estimates, with the track's own jitter (from the anti-correlation of its
+    #: second differences, less ``smooth_deadband``) as measurement noise, before both passes and the stop layer, so
+    #: that tracker jitter is not read as velocity. A track without jitter is unchanged (to 1 mm).
+    smooth_history: bool = False
+    #: The smoother's random acceleration, metres per step^2 (larger: follows the measurements more closely).
+    smooth_accel: float = 0.03
+    #: The smoother's dead band, metres: jitter estimates up to this are not smoothed.
+    smooth_deadband: float = 0.0
     #: Our option, anchored modes: mode k starts from the fitted motion turned by ``anchor_angles()[k]``
     #: (the single guess, or mode 0, straight on; the others +-``anchor_angle_deg``) and the network decodes
     #: residual displacements (zero at initialisation: an untrained network is the fitted fan).

@@ -90,3 +90,9 @@ stages:
     train: {max_minutes: 25, ema_decay: 0.998, sim_sensor_view: true, max_steps_per_epoch: 400}
   - dataset: eth_ucy+sim
     train: {max_minutes: 25, ema_decay: 0.998, sim_sensor_view: true, max_steps_per_epoch: 400}
+# Settings the stages train without and the shipped checkpoint runs with (written into the last stage's best.pt;
+# the trained settings stay in meta["trained_config"]), measured on the trained weights (CHANGELOG 2026-12-25, second
+# entry; docs/results/diag/run_time_inputs.md): runners seen at a walker's scale in their own frame, and each track's
+# jitter smoothed out of its history. The node's smooth_history parameter overrides the latter.
+run_time:
+  model: {agent_speed_cap: 0.5, smooth_history: true, smooth_accel: 0.03, smooth_deadband: 0.0}

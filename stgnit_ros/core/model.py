@@ -389,17 +389,31 @@ class STGNIT(nn.Module):
         ``agent_frame`` each node's own frame (:func:`core.motion.agent_node_features`)."""
         if not self.config.agent_frame:
             return batch.features
-        return agent_node_features(batch.features, batch.codes[..., 0] > 0, batch.fit_position, batch.heading, self.config.agent_scale)
+        units = self.frame_units(batch.fit_velocity)
+        scale = units[:, None, :, None] if isinstance(units, torch.Tensor) else units
+        return agent_node_features(batch.features, batch.codes[..., 0] > 0, batch.fit_position, batch.heading, scale)
+
+    def frame_units(self, fit_velocity: torch.Tensor) -> torch.Tensor | float:
+        """Metres of one agent-frame unit per node: ``agent_scale``, or with ``agent_speed_cap`` a ``[B, N]`` (or
+        ``[R]``) tensor ``agent_scale * max(1, |fit_velocity| / agent_speed_cap)`` of the fitted displacements
+        per step ``fit_velocity [B, N, 2]`` (``[R, 2]``)."""
+        cfg = self.config
+        if cfg.agent_speed_cap is None:
+            return cfg.agent_scale
+        speed = torch.sqrt((fit_velocity * fit_velocity).sum(dim=-1))
+        return cfg.agent_scale * torch.clamp(speed / cfg.agent_speed_cap, min=1.0)
 
     def encode_edges(
-        self, features: torch.Tensor, codes: torch.Tensor, pairs: torch.Tensor, heading: torch.Tensor | None = None
+        self, features: torch.Tensor, codes: torch.Tensor, pairs: torch.Tensor, heading: torch.Tensor | None = None,
+        fit_velocity: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Edge embeddings compensated by ``GRU_af``: features/codes ``[B, T, N, 4]``, pairs ``[P, 3]`` -> ``[P, T, C]``.
 
         Each pair on its own (its two nodes only), so edges can be computed in
         any grouping and reused. ``features`` are in the scene frame (``batch.features``); with
         ``agent_frame``, ``heading [B, N, 2]`` (``batch.heading``) turns each edge's relative
-        geometry into its receiver's frame (divided by ``agent_scale``).
+        geometry into its receiver's frame (divided by the receiver's unit, :meth:`frame_units` of
+        ``fit_velocity [B, N, 2]``, needed with ``agent_speed_cap``).
         """
         n = features.shape[2]
         src, dst = pairs[:, 0] * n + pairs[:, 1], pairs[:, 0] * n + pairs[:, 2]  # flat node rows of i and j
@@ -410,7 +424,10 @@ class STGNIT(nn.Module):
         e = edge_features(take_rows(feat_rows, src), take_rows(feat_rows, dst), eo if use_codes else torch.ones_like(eo))
         if self.config.agent_frame:
             h = take_rows(heading.reshape(-1, 2), src)[:, None]  # [P, 1, 2] the receiver's heading
-            e = torch.cat([into_frame(e[..., :2], h), into_frame(e[..., 2:4], h)], dim=-1) / self.config.agent_scale
+            units = self.frame_units(fit_velocity)
+            if isinstance(units, torch.Tensor):  # [P, 1, 1] the receiver's unit
+                units = take_rows(units.reshape(-1, 1), src)[:, None]
+            e = torch.cat([into_frame(e[..., :2], h), into_frame(e[..., 2:4], h)], dim=-1) / units
         edge_emb = self.phi_ee(e) * self.phi_eoe(eo) if use_codes else self.phi_ee(e)
         edge_obs = eo[..., 0] if use_codes else torch.ones_like(eo[..., 0])
         edges, _ = self.GRU_af(edge_emb, edge_obs, need_hidden=False)
@@ -500,8 +517,11 @@ class STGNIT(nn.Module):
         """
         cfg = self.config
         hd = heading[:, None, None, :]
+        units = self.frame_units(fit_vel)
+        if isinstance(units, torch.Tensor):
+            units = units[:, None, None, None]  # [R, 1, 1, 1]
         if cfg.agent_frame:
-            disp = out_of_frame(disp, hd) * cfg.agent_scale
+            disp = out_of_frame(disp, hd) * units
         k = disp.shape[2]
         if cfg.anchors:
             turning = (turn, lag) if cfg.anchor_turn else (None, None)
@@ -524,7 +544,7 @@ class STGNIT(nn.Module):
         full = torch.cat([start, paths], dim=1)
         steps = full[:, 1:] - full[:, :-1]  # torch.diff with the start prepended (no ONNX op for diff)
         if cfg.agent_frame:
-            steps = into_frame(steps, hd) / cfg.agent_scale
+            steps = into_frame(steps, hd) / units
         return paths, steps
 
     def forward(self, batch: GraphBatch) -> tuple[torch.Tensor, torch.Tensor]:
@@ -542,7 +562,7 @@ class STGNIT(nn.Module):
 
     def encode_batch_edges(self, batch: GraphBatch, pairs: torch.Tensor) -> torch.Tensor:
         """The edges ``pairs [P, 3]`` (b, i, j) of ``batch`` encoded: ``[P, T, C]``."""
-        return self.encode_edges(batch.features, batch.codes, pairs, batch.heading)
+        return self.encode_edges(batch.features, batch.codes, pairs, batch.heading, batch.fit_velocity)
 
 
 def _node_rows(t: torch.Tensor) -> torch.Tensor:

@@ -182,11 +182,11 @@ def out_of_frame(v: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
 
 
 def agent_node_features(
-    features: torch.Tensor, observed: torch.Tensor, origin: torch.Tensor, heading: torch.Tensor, scale: float
+    features: torch.Tensor, observed: torch.Tensor, origin: torch.Tensor, heading: torch.Tensor, scale: float | torch.Tensor
 ) -> torch.Tensor:
     """Node features ``[B, T, N, 4]`` (scene frame) -> each node's own frame: position relative to
     ``origin [B, N, 2]`` and velocity, both turned into ``heading [B, N, 2]``'s frame and divided by
-    ``scale``. Unobserved steps (``observed [B, T, N]`` false) are plain zero pads in that frame."""
+    ``scale`` (metres, or ``[B, 1, N, 1]`` per node). Unobserved steps (``observed [B, T, N]`` false) are plain zero pads in that frame."""
     import torch
 
     h = heading[:, None]

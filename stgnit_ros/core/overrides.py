@@ -1,7 +1,7 @@
 """The node's settings over the checkpoint's: which node parameters set which fields of the model's config, and
 where the two differ.
 
-A checkpoint stores the settings its model was trained with (``StgnitConfig``). Eight of them are node
+A checkpoint stores the settings its model was trained with (``StgnitConfig``). Nine of them are node
 parameters as well (:data:`NODE_OVER_CHECKPOINT`, each under the same name where the model's config allows): the
 node's value is used (to trade accuracy for speed, or to run without the map) and every difference from the
 checkpoint is reported (:func:`differences`): the service logs them at start and names the checkpoint's value
@@ -25,6 +25,7 @@ NODE_OVER_CHECKPOINT: dict[str, tuple[str, str]] = {
     "max_obstacle_nodes": ("obstacles", "max_obstacle_nodes"),
     "use_clustering": ("ordering", "enabled"),
     "stop_at_obstacles": ("obstacles", "stop_at_obstacles"),
+    "smooth_history": ("model", "smooth_history"),
     "edge_radius": ("model", "edge_radius"),
     "obstacle_edge_radius": ("model", "obstacle_edge_radius"),
     "edge_radius_min_tracks": ("model", "edge_radius_min_pedestrians"),
@@ -40,6 +41,7 @@ def node_settings(config: ServiceConfig) -> dict[str, Any]:
         "max_obstacle_nodes": config.max_obstacle_nodes,
         "use_clustering": config.use_clustering,
         "stop_at_obstacles": config.stop_at_obstacles,
+        "smooth_history": config.smooth_history,
         "edge_radius": limits["edge_radius"],
         "obstacle_edge_radius": limits["obstacle_edge_radius"],
         "edge_radius_min_tracks": limits["edge_radius_min_pedestrians"],

@@ -44,6 +44,7 @@ from stgnit_ros.core.inference import Network, TorchNetwork, load_network
 from stgnit_ros.core.neighbours import connected_pairs, neighbour_slots
 from stgnit_ros.core.obstacles import ObstacleNodes
 from stgnit_ros.core.ordering import dbscan_order
+from stgnit_ros.core.smoothing import smooth_history
 from stgnit_ros.core.stopping import stop_at_obstacles
 
 
@@ -251,6 +252,14 @@ class TwoPassPredictor:
         return TwoPassPredictor(self.network, replace(self.config, obstacles=replace(self.config.obstacles, stop_at_obstacles=False)),
                                 self.device)
 
+    def network_histories(self, histories: list[np.ndarray]) -> list[np.ndarray]:
+        """The histories ``[T_obs, N_i, 2]`` as both passes and the stop layer see them: smoothed with
+        ``smooth_history`` (:func:`core.smoothing.smooth_history`), else as given."""
+        mc = self.config.model
+        if not mc.smooth_history:
+            return histories
+        return [smooth_history(h, mc.smooth_accel, mc.smooth_deadband) for h in histories]
+
     def _encode(self, batch: GraphBatch, reuse: tuple[Encodings, np.ndarray] | None) -> Encodings:
         """Encoders of one pass (input order). ``reuse = (pass-1 encodings, [B] pass-1 scene of each scene)``:
         the pedestrian nodes and pedestrian-pedestrian edges are taken from there, only the rest is computed.
@@ -369,6 +378,7 @@ class TwoPassPredictor:
         obstacle_nodes = obstacle_nodes or [None] * n
         if predicts is None:
             predicts = [prediction_condition(h) for h in histories]
+        histories = self.network_histories(histories)
         results: list[Prediction] = []
         for lo in range(0, n, batch_size):
             hs = histories[lo : lo + batch_size]

@@ -43,6 +43,10 @@ class ServiceConfig:
         True, "end each second-pass path before the first occupied cell of the map it would enter (the stop layer, a "
         "post-process); false = the network's own paths, its learned avoidance only",
     )
+    smooth_history: bool = _param(
+        True, "smooth each track's history before the network (a Kalman / RTS pass whose noise is the track's own jitter: "
+        "a clean track is unchanged), so that tracker jitter is not read as velocity; false = the histories as tracked",
+    )
     occupied_threshold: int = _param(65, "OccupancyGrid values at or above this are obstacles; -1 (unknown) is free", 1, 100)
     stale_timeout_s: float = _param(3.2, "tracks unseen this long (s) are forgotten", 0.4, 60.0)
     max_tracks: int = _param(
@@ -124,7 +128,8 @@ class ServiceConfig:
     #: Fields that may change while the node runs (``PredictionService.reconfigure``); the rest need a restart.
     RUNTIME_TUNABLE: ClassVar[frozenset[str]] = frozenset({
         "num_modes", "use_obstacles", "obstacle_distance", "max_obstacle_nodes", "occupied_threshold", "use_clustering",
-        "stop_at_obstacles", "stale_timeout_s", "max_latency_s", "track_namespaces", "tick_delay_s", "edge_radius", "obstacle_edge_radius",
+        "stop_at_obstacles", "smooth_history", "stale_timeout_s", "max_latency_s", "track_namespaces", "tick_delay_s",
+        "edge_radius", "obstacle_edge_radius",
         "edge_radius_min_tracks", "publish_fallback", "fallback_radius_m", "cloud_horizon_s", "cloud_modes",
         "cloud_min_probability", "cloud_inflation_m", "cloud_z_m", "cost_grid_horizon_s", "cost_grid_decay_s",
         "cost_grid_radius_m", "cost_grid_resolution_m", "cost_grid_size_m", "cost_grid_max_value",

@@ -18,21 +18,25 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from stgnit_ros.config import ModelConfig
 from stgnit_ros.core.baselines import cvm, cvm_fan, fit_fan_angle, lscv, lscv_fan, stopped_paths
 from stgnit_ros.core.history import complete_condition
 from stgnit_ros.core.metrics import ErrorTally, min_ade_fde
 from stgnit_ros.core.obstacles import ObstacleNodes
 from stgnit_ros.core.predictor import Prediction, TwoPassPredictor, stopped
+from stgnit_ros.core.smoothing import smooth_history
 from stgnit_ros.data.eth_ucy import CONDITIONS, SCENES, Window, load_split, load_test_recordings, windows
 
 #: The simulated test scenes (``--dataset sim``): ``stgnit_sim.pt`` if shipped, else the default ``stgnit_all.pt``.
 SIM_SCENE = "sim"
 SCENE_ORDER = [*SCENES, SIM_SCENE]
-MODELS = ("stgnit", "cvm", "cvm3", "cvm3_stop", "lscv", "lscv3", "stgnit_wo_obs", "stgnit_wo_obs_stop", "stgnit_wo_code",
+MODELS = ("stgnit", "cvm", "cvm3", "cvm3_stop", "lscv", "lscv3", "cvm_smooth", "cvm3_smooth",
+          "stgnit_wo_obs", "stgnit_wo_obs_stop", "stgnit_wo_code",
           "stgnit_wo_clu", "stgnit_no_stop")
 #: The baselines: constant velocity (CVM, CVM-3), CVM-3 through the stop layer on scenes with a map (equal to CVM-3
-#: elsewhere), and the least-squares line through the last 4 observed steps (LSCV, LSCV-3 with CVM-3's angle).
-BASELINES = ("cvm", "cvm3", "cvm3_stop", "lscv", "lscv3")
+#: elsewhere), the least-squares line through the last 4 observed steps (LSCV, LSCV-3 with CVM-3's angle), and CVM /
+#: CVM-3 on the smoothed history (:func:`core.smoothing.smooth_history`: the network's input with ``smooth_history``).
+BASELINES = ("cvm", "cvm3", "cvm3_stop", "lscv", "lscv3", "cvm_smooth", "cvm3_smooth")
 ABLATION_CONDITIONS = ("f", "p")
 #: A tracker's jitter: ``p`` with Gaussian noise of ``JITTER_SIGMA`` metres on every observed history position
 #: (seeded by the window, futures untouched).
@@ -57,11 +61,15 @@ def condition_windows(rec: Any, cond: str) -> list[Window]:
     return windows(rec, cond)
 
 
-def baseline_paths(w: Window, angle: float) -> dict[str, np.ndarray]:
-    """``{baseline: [K, T_pred, N, 2]}`` of :data:`BASELINES` on window ``w`` (``angle``: CVM-3's, radians)."""
+def baseline_paths(w: Window, angle: float, model: ModelConfig | None = None) -> dict[str, np.ndarray]:
+    """``{baseline: [K, T_pred, N, 2]}`` of :data:`BASELINES` on window ``w`` (``angle``: CVM-3's, radians; ``model``:
+    the smoother's settings, default ``ModelConfig``'s)."""
     fan = cvm_fan(w.history, angle)
+    mc = model or ModelConfig()
+    smooth = smooth_history(w.history, mc.smooth_accel, mc.smooth_deadband)
     return {"cvm": cvm(w.history), "cvm3": fan, "cvm3_stop": stopped_paths(fan, w.history, w.grid),
-            "lscv": lscv(w.history), "lscv3": lscv_fan(w.history, angle)}
+            "lscv": lscv(w.history), "lscv3": lscv_fan(w.history, angle),
+            "cvm_smooth": cvm(smooth), "cvm3_smooth": cvm_fan(smooth, angle)}
 @dataclass
 class SceneTally:
     """Per (model, condition) error tallies and obstacle shares of one scene."""
@@ -170,13 +178,14 @@ def evaluate_scene(
         if path.exists():
             predictors[model] = TwoPassPredictor.load(path, backend=backend)
     figure_case: dict[str, Any] = {"score": -1}
+    smoother = predictors["stgnit"].config.model if "stgnit" in predictors else None  # its settings for *_smooth
     for cond in EVAL_CONDITIONS:
         ws = [w for r in recs for w in condition_windows(r, cond)]
         if max_windows is not None:
             ws = ws[:max_windows]
         desc = f"{scene} {cond}"
         for w in tqdm(ws, desc=f"{desc} baselines", disable=not progress, leave=False):
-            for name, paths in baseline_paths(w, angle).items():
+            for name, paths in baseline_paths(w, angle, smoother).items():
                 score_window(tally, name, cond, w, paths)
             ground_truth_inside(tally, cond, w)
         for model, predictor in predictors.items():
@@ -189,12 +198,13 @@ def evaluate_scene(
                 # stgnit_no_stop on scenes with a map), then stopped as the predictor would.
                 nodes = obstacle_nodes(predictor, ws, use_obstacles=True)
                 raw = stgnit_predictions(predictor.without_stop_layer(), ws, use_obstacles=True, nodes=nodes)
-                preds = [stopped(pr, w.history, g) for w, pr, g in zip(ws, raw, nodes)]
-                for w, pr, g in zip(ws, raw, nodes):
+                seen = predictor.network_histories([w.history for w in ws])
+                preds = [stopped(pr, h, g) for h, pr, g in zip(seen, raw, nodes)]
+                for w, h, pr, g in zip(ws, seen, raw, nodes):
                     if w.grid is not None:
                         score_window(tally, "stgnit_no_stop", cond, w, pr.paths)
                         # the model without obstacle nodes (its first pass) through the same stop layer
-                        first = stopped(replace(pr, paths=pr.first_pass), w.history, g)
+                        first = stopped(replace(pr, paths=pr.first_pass), h, g)
                         score_window(tally, "stgnit_wo_obs_stop", cond, w, first.paths)
             else:
                 preds = stgnit_predictions(predictor, ws, use_obstacles=True)

@@ -6,6 +6,8 @@ order, each warm-started from the previous one's best weights. It may ``extends:
 replace the base's; sections merge key by key), names its models (``name: stgnit_{variant}_{scene}``) and test
 scenes (``scenes``), and may define ``variants`` (sections merged over the recipe's). A stage's ``train`` entries
 replace the section's for that stage; an entry given per scene (``{hotel: 16, univ: 12}``) takes the test scene's.
+``run_time`` (sections model / ordering / obstacles) holds settings that every stage trains without and the shipped
+checkpoint runs with (e.g. an input pre-process measured on the trained weights): :func:`shipped_config`.
 
 :func:`resolve_recipe` turns a family file, a test scene and a variant into the recipe of one model (a plain
 dict); :func:`run_recipe` trains it, and every checkpoint it writes stores that dict as ``meta["recipe"]`` (with
@@ -29,7 +31,10 @@ from stgnit_ros.config import StgnitConfig, TrainConfig, build_dataclass
 #: The settings sections of a config file.
 SECTIONS = ("model", "ordering", "obstacles", "train")
 #: The keys of a family file beside the sections.
-FAMILY_KEYS = frozenset({"extends", "family", "name", "scenes", "stages", "variants"})
+FAMILY_KEYS = frozenset({"extends", "family", "name", "scenes", "stages", "variants", "run_time"})
+#: The sections a family file's ``run_time`` may set: settings of the shipped checkpoint that act on the trained
+#: weights at run time (written into the last stage's ``best.pt`` after training), not used by any stage.
+RUN_TIME_SECTIONS = ("model", "ordering", "obstacles")
 
 
 def _parse_value(text: str) -> Any:
@@ -127,9 +132,33 @@ def resolve_recipe(data: dict[str, Any], scene: str | None = None, variant: str 
     full["train"] = build_dataclass(TrainConfig, sections["train"]).__dict__.copy()
     for st in stages:
         build_dataclass(TrainConfig, {**full["train"], **st["train"]})  # every stage's settings are valid
+    run_time = {k: dict(v) for k, v in (data.get("run_time") or {}).items()}
+    if set(run_time) - set(RUN_TIME_SECTIONS):
+        raise ValueError(f"run_time sections must be among {RUN_TIME_SECTIONS}, got {sorted(run_time)}")
     name = str(data.get("name", "stgnit_{scene}")).format(scene=scene, variant=variant)
-    return {"family": data.get("family", "config"), "name": name, "test_scene": scene, "variant": variant, **full,
-            "stages": stages}
+    recipe = {"family": data.get("family", "config"), "name": name, "test_scene": scene, "variant": variant, **full,
+              "stages": stages, "run_time": run_time}
+    shipped_config(recipe)  # the run-time settings are valid
+    return recipe
+
+
+def shipped_config(recipe: dict[str, Any]) -> StgnitConfig:
+    """The settings the shipped checkpoint of ``recipe`` runs with: the trained ones with ``run_time`` over them."""
+    run_time = recipe.get("run_time") or {}
+    return StgnitConfig.from_dict({s: {**recipe[s], **run_time.get(s, {})} for s in RUN_TIME_SECTIONS})
+
+
+def apply_run_time(checkpoint: Path, recipe: dict[str, Any]) -> None:
+    """Write ``recipe``'s ``run_time`` settings into ``checkpoint``'s config (weights untouched); the settings it was
+    trained with stay in ``meta["trained_config"]``. Nothing to do without run-time settings."""
+    import torch
+
+    if not recipe.get("run_time"):
+        return
+    ckpt = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    ckpt["meta"].setdefault("trained_config", copy.deepcopy(ckpt["config"]))
+    ckpt["config"] = shipped_config(recipe).to_dict()
+    torch.save(ckpt, checkpoint)
 
 
 def normalize_recipe(recipe: dict[str, Any]) -> dict[str, Any]:
@@ -138,6 +167,7 @@ def normalize_recipe(recipe: dict[str, Any]) -> dict[str, Any]:
     out = copy.deepcopy(recipe)
     full = StgnitConfig.from_dict({s: recipe.get(s, {}) for s in ("model", "ordering", "obstacles")}).to_dict()
     out.update(full, train=build_dataclass(TrainConfig, dict(recipe.get("train", {}))).__dict__.copy())
+    out.setdefault("run_time", {})
     return out
 
 
@@ -192,6 +222,7 @@ def run_recipe(recipe: dict[str, Any], out: Path, data_root: Path, resume: bool 
                         progress=progress, dataset=dataset, cache_dir=cache_dir,
                         init=previous if not (resume and (folder / "last.pt").exists()) else None, recipe=stored)
         previous = folder / "best.pt"
+    apply_run_time(stage_dir(out, n - 1, n) / "best.pt", recipe)
     return summary
 
 

@@ -26,6 +26,8 @@ LABELS = {
     "cvm3_stop": "CVM-3 through the stop layer",
     "lscv": "LSCV (least-squares line, last 4 steps)",
     "lscv3": "LSCV-3",
+    "cvm_smooth": "CVM on the smoothed history",
+    "cvm3_smooth": "CVM-3 on the smoothed history",
     "stgnit_wo_obs": "STGN-IT w/o obstacle nodes",
     "stgnit_wo_obs_stop": "STGN-IT w/o obstacle nodes, through the stop layer",
     "stgnit_wo_code": "STGN-IT w/o observation codes",

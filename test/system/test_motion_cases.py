@@ -61,28 +61,26 @@ def test_walker_far_from_a_standing_group(tmp_path: Path, distance: float) -> No
     assert figures["ade"] <= 0.15
 
 
-@pytest.mark.parametrize("speed", [
-    pytest.param(2.5, marks=pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.38 m")),
-    pytest.param(4.0, marks=pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.86 m")),
-])
+@pytest.mark.parametrize("speed", [2.5, 4.0])
 def test_runner_is_not_slowed_down(tmp_path: Path, speed: float) -> None:
-    """A lone runner on a straight line at 2.5 or 4 m/s: ADE_1 <= 0.25 m (constant velocity is exact)."""
+    """A lone runner on a straight line at 2.5 or 4 m/s: ADE_1 <= 0.25 m (constant velocity is exact). Catches the
+    speed-capped agent frame (``model.agent_speed_cap``) lost: the network alone slowed runners down (0.38 / 0.86 m)."""
     track = _line(np.array([2.0, -1.0]), speed * np.array([np.cos(0.5), np.sin(0.5)]))[:, None]
     figures = _replay(tmp_path, f"runner_{speed}", track, track, 0)
     assert figures["ade1"] <= 0.25
 
 
-@pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.56 m, 2.5 x LSCV's 0.22 m")
 def test_jittered_walker_is_smoothed(tmp_path: Path) -> None:
     """A straight walker at 1.2 m/s reported with 5 cm Gaussian jitter: the first path's ADE_1 <= 1.5 x that of a
-    least-squares line through its last 4 observed steps (LSCV, on the same predictions)."""
+    least-squares line through its last 4 observed steps (LSCV, on the same predictions). Catches the smoothed
+    histories (``smooth_history``) lost: without them 0.56 m, 2.5 x LSCV's 0.22 m."""
     truth = _line(np.array([-3.0, 1.0]), 1.2 * np.array([np.cos(-0.3), np.sin(-0.3)]), 60)[:, None]
     seen = truth + np.random.default_rng(0).normal(0, 0.05, truth.shape)
     figures = _replay(tmp_path, "jitter_walker", seen, truth, 0)
     assert figures["ade1"] <= 1.5 * figures["lscv"]["ade"]
 
 
-@pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.58 m")
+@pytest.mark.xfail(strict=True, reason="shipped weights: ADE_1 0.18 m (0.58 m without smooth_history)")
 def test_standing_person_with_jitter_stays(tmp_path: Path) -> None:
     """A person standing still, reported with 5 cm jitter: ADE_1 <= 0.15 m (not predicted to drift away)."""
     truth = np.repeat(np.array([[[1.5, -2.0]]]), 60, axis=0)

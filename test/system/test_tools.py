@@ -146,7 +146,8 @@ def test_a_family_file_trains_its_stages_in_order_and_stores_the_recipe(data_roo
     default = Path(__file__).resolve().parents[2] / "config" / "train" / "default.yaml"
     family.write_text(f"extends: {default}\nfamily: tiny\nname: tiny_{{scene}}\nscenes: [hotel]\nstages:\n"
                       "  - dataset: eth_ucy\n    train: {max_minutes: 5}\n"
-                      "  - dataset: eth_ucy\n    train: {max_minutes: 5, ema_decay: 0.9}\n")
+                      "  - dataset: eth_ucy\n    train: {max_minutes: 5, ema_decay: 0.9}\n"
+                      "run_time:\n  model: {smooth_history: true}\n")
     out = tmp_path / "run"
     train.main(["--config", str(family), "--test-scene", "hotel", "--out", str(out), "--data-root", str(data_root), "--quiet",
                 "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2", "--set", "train.threads=1"])
@@ -159,3 +160,7 @@ def test_a_family_file_trains_its_stages_in_order_and_stores_the_recipe(data_roo
     assert last["meta"]["train"]["ema_decay"] == 0.9 and first["meta"]["train"]["ema_decay"] == 0.0
     assert history_mismatches(recipe, last["meta"]) == []
     assert "ema_state_dict" in torch.load(out / "last.pt", weights_only=False)
+    # the run-time settings: in the shipped best.pt only, the stages trained without them
+    assert last["config"]["model"]["smooth_history"] is True and recipe["run_time"] == {"model": {"smooth_history": True}}
+    assert last["meta"]["trained_config"]["model"]["smooth_history"] is False
+    assert first["config"]["model"]["smooth_history"] is False

@@ -75,6 +75,36 @@ def test_agent_frame_turns_and_moves_with_the_scene(anchors: bool, with_obstacle
     assert np.abs(turned[:, :, ok] - _rotate(base[:, :, ok], 0.7, np.zeros(2))).max() > 1e-3
 
 
+@pytest.mark.parametrize("anchors", [False, True])
+def test_speed_capped_frames_scale_a_runner_with_its_speed(anchors: bool) -> None:
+    """With ``agent_speed_cap``, a lone pedestrian faster than the cap is seen in units proportional to its fitted
+    speed: its history scaled by ``a`` about its t0 position (a runner ``a`` times as fast, same path shape, gaps
+    included) gives the predictions scaled by ``a``, to 1e-5, turned and moved with the scene as well. Without the
+    cap the network sees the runner's larger displacements and is not scale-equivariant (it slowed runners down)."""
+    cap = 0.4
+    hist, _ = walking_scene(1, seed=4, gap_prob=0.25)
+    steps = np.arange(8)[:, None] - 7.0
+    hist = np.where(np.isfinite(hist), np.stack([0.7 * steps[:, 0], 0.02 * steps[:, 0] ** 2], axis=-1)[:, None], np.nan)
+    hist[-1] = 0.0  # seen at t0; 0.7 m per step (1.75 m/s), above the cap
+    assert prediction_condition(hist).all()
+    model = _perturbed(ModelConfig(agent_frame=True, agent_speed_cap=cap, anchors=anchors, guess_mode=1, velocity_prior=True))
+    want = _world_paths(model, hist, None)
+    for a, angle, shift in ((1.6, 0.0, np.zeros(2)), (2.3, 0.9, np.array([40.0, -7.0]))):
+        got = _world_paths(model, _rotate(hist * a, angle, shift), None)
+        np.testing.assert_allclose(got, _rotate(want * a, angle, shift), atol=1e-5, rtol=0)
+    plain = _perturbed(ModelConfig(agent_frame=True, anchors=anchors, guess_mode=1, velocity_prior=True))
+    assert np.abs(_world_paths(plain, hist * 1.6, None) - 1.6 * _world_paths(plain, hist, None)).max() > 1e-3
+
+
+def test_frame_units_are_the_scale_below_the_cap_and_grow_with_speed_above() -> None:
+    """``frame_units``: ``agent_scale`` (a plain float, so the graphs are as before) without a cap; with one,
+    ``agent_scale`` for nodes at or below it (obstacle nodes: velocity 0) and ``agent_scale * speed / cap`` above."""
+    assert STGNIT(ModelConfig(agent_frame=True, agent_scale=0.5)).frame_units(torch.ones(1, 3, 2)) == 0.5
+    model = STGNIT(ModelConfig(agent_frame=True, agent_scale=0.5, agent_speed_cap=0.4))
+    vel = torch.tensor([[[0.0, 0.0], [0.3, 0.0], [0.0, 0.4], [0.6, 0.8]]])
+    np.testing.assert_allclose(model.frame_units(vel).numpy(), [[0.5, 0.5, 0.5, 0.5 * 1.0 / 0.4]], rtol=1e-6)
+
+
 def test_augmentation_turns_the_fitted_motion_with_the_scene() -> None:
     """``augment_batch`` (rotation, mirror, scale of the collated batch) gives the fitted motion and frames of the
     transformed scene built afresh, so the agent-frame network trains on what it would see. Catches headings,

@@ -38,6 +38,9 @@ VARIANTS = {
     # with anchors on the modes other than the single guess
     "light": {"agent_frame": True, "edge_gru_hidden": 16, "bigru_hidden": 32, "edge_radius": 4.0, "obstacle_edge_radius": 2.0,
               "guess_mode": 1, "velocity_prior": True, "anchors": True, "anchor_lead": False},
+    # speed-normalised agent frames: each node's unit from its fitted velocity (an input of every stage)
+    "speed_cap": {"agent_frame": True, "agent_speed_cap": 0.3, "edge_radius": 4.0, "obstacle_edge_radius": 2.0,
+                  "edge_radius_min_pedestrians": 0, "guess_mode": 1, "velocity_prior": True},
 }
 
 

@@ -19,6 +19,7 @@ from stgnit_ros.learn.recipe import (
     normalize_recipe,
     read_config_file,
     resolve_recipe,
+    shipped_config,
     stage_settings,
 )
 from stgnit_ros.weights import weights_dir
@@ -73,7 +74,9 @@ def test_the_recipe_is_what_the_checkpoint_was_trained_with(shipped: tuple[Path,
     sim_window_stride 18)."""
     path, ckpt = shipped
     recipe = normalize_recipe(ckpt["meta"]["recipe"])
-    assert StgnitConfig.from_dict(ckpt["config"], checkpoint=True) == stage_settings(recipe, 0)[0]
+    trained = ckpt["meta"].get("trained_config", ckpt["config"])  # before the run-time settings were written in
+    assert StgnitConfig.from_dict(trained, checkpoint=True) == stage_settings(recipe, 0)[0]
+    assert StgnitConfig.from_dict(ckpt["config"], checkpoint=True) == shipped_config(recipe)
     assert history_mismatches(recipe, ckpt["meta"]) == []
 
 

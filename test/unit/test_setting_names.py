@@ -57,12 +57,16 @@ def test_every_node_setting_over_the_checkpoint_names_a_model_field() -> None:
 def test_the_node_values_win_and_each_difference_is_named() -> None:
     """Catches a node value not reaching the predictor's config, or a difference from the checkpoint not reported."""
     trained = replace(StgnitConfig(), ordering=replace(StgnitConfig().ordering, enabled=False))
-    node = ServiceConfig(obstacle_distance=1.5, edge_radius=0.0, obstacle_edge_radius=0.0, edge_radius_min_tracks=0)
+    node = ServiceConfig(obstacle_distance=1.5, edge_radius=0.0, obstacle_edge_radius=0.0, edge_radius_min_tracks=0,
+                         smooth_history=False)
     eff = effective_config(node, trained)
     assert eff.ordering.enabled is True and eff.obstacles.obstacle_distance == 1.5 and eff.model.edge_radius is None
     assert eff.ordering.ad == trained.ordering.ad and eff.obstacles.cell_size == trained.obstacles.cell_size
     assert differences(node, trained) == {"use_clustering": (True, False), "obstacle_distance": (1.5, 0.8)}
     assert differences(replace(node, use_clustering=False, obstacle_distance=0.8), trained) == {}
+    smoothed = replace(node, smooth_history=True)  # the node's default over a checkpoint without it
+    assert effective_config(smoothed, trained).model.smooth_history is True
+    assert differences(smoothed, trained)["smooth_history"] == (True, False)
 
 
 def test_the_service_logs_where_node_parameters_override_the_checkpoint(small_checkpoint: Path) -> None:
@@ -82,6 +86,6 @@ def test_the_service_logs_where_node_parameters_override_the_checkpoint(small_ch
     fresh.config = replace(fresh.config, ordering=replace(fresh.config.ordering, enabled=False))
     quiet = LogRecorder()
     same = replace(ServiceConfig(model_path=str(small_checkpoint)), use_clustering=False, edge_radius=0.0,
-                   obstacle_edge_radius=0.0, edge_radius_min_tracks=0)
+                   obstacle_edge_radius=0.0, edge_radius_min_tracks=0, smooth_history=False)
     PredictionService(same, fresh, log=quiet)
     assert not quiet.infos("over the checkpoint")

@@ -107,8 +107,10 @@ def test_one_mode_at_the_service_is_the_single_guess(tmp_path) -> None:
     # The network's own outputs on the same window: mode 0 published is raw mode 1 (the guess), whatever its probability.
     ok = prediction_condition(three.history)
     torch_pred = TwoPassPredictor.load(path)  # the torch module of the same checkpoint, with the service's edge limits
-    torch_pred.model.config = results[3][0].predictor.config.model
-    raw, raw_p = raw_outputs(torch_pred, three.history, ok)
+    torch_pred.config = results[3][0].predictor.config
+    torch_pred.model.config = torch_pred.config.model
+    seen = torch_pred.network_histories([three.history])[0]  # as the network saw it (the node smooths histories)
+    raw, raw_p = raw_outputs(torch_pred, seen, ok)
     assert (np.argmax(raw_p[:, ok], axis=0) != 1).any()  # somewhere the guess is not the most probable: still first
     np.testing.assert_allclose(one.paths[0], raw[1][:, ok], atol=1e-5)
     np.testing.assert_allclose(one.probabilities[0], raw_p[1, ok], atol=1e-6)
