@@ -67,6 +67,8 @@ class Scene:
     offsets: tuple[tuple[float, float], ...] | None = None
     #: m/s of every walker towards the wall (+x), on top of ``speed`` along it.
     approach: float = 0.0
+    #: m: Gaussian jitter on every detection (seeded by its time: both nodes get the same).
+    jitter_m: float = 0.0
 
     def positions(self, t_s: float) -> np.ndarray:
         if self.offsets is not None:
@@ -109,6 +111,8 @@ def inputs(scene: Scene) -> list[tuple[int, str, Any]]:
         t_s = (stamp - START) / 1e9
         ids = np.arange(1, scene.walkers + 1)
         pos = scene.positions(t_s)
+        if scene.jitter_m:
+            pos = pos + np.random.default_rng(t).normal(0.0, scene.jitter_m, pos.shape)
         if scene.vanish_after_s is not None and t > change + scene.vanish_after_s * 1e9:
             ids, pos = ids[1:], pos[1:]
         ms = markers(ids, pos, stamp, "people")
@@ -242,6 +246,21 @@ def through_the_wall(control: Run, tuned: Run) -> None:  # stop_at_obstacles -> 
     assert all(np.nanmax(r.paths[..., 0]) < WALL_X for r in control.results())
     assert any(np.nanmax(r.paths[..., 0]) >= WALL_X for r in tuned.results())
     assert all(not r.first_pass_only for r in tuned.results())
+
+
+def jitter_read_as_velocity(control: Run, tuned: Run) -> None:  # smooth_history -> False, 5 cm jitter on the walkers
+    # the walkers' true motion: 0.8 m/s along +y, 0.32 m a step; the first path's mean step is off by the jitter's
+    # velocity when the history is not smoothed
+    def step_error(run: Run) -> float:
+        errs = []
+        for r in run.results():
+            ok = np.isin(r.ids, np.arange(1, 5))
+            steps = np.diff(r.paths[0][:, ok], axis=0).mean(axis=0)  # [n, 2] mean step of the first path
+            errs.append(np.linalg.norm(steps - np.array([0.0, 0.32]), axis=-1))
+        return float(np.mean(np.concatenate(errs)))
+
+    assert paths_differ(control, tuned)
+    assert step_error(tuned) > 1.15 * step_error(control)  # 0.136 against 0.108 m a step with the shipped model
 
 
 def forgotten_sooner(control: Run, tuned: Run) -> None:  # stale_timeout_s 3.2 -> 0.8, walker 1 gone 0.4 s after the change
@@ -386,6 +405,7 @@ TABLE: dict[str, Row] = {
     "stop_at_obstacles": Row(False, through_the_wall, Scene(walkers=3, approach=0.5,
                                                             offsets=((3.5, 0.0), (3.9, 1.5), (4.3, -1.5))),
                              shipped_model=True),
+    "smooth_history": Row(False, jitter_read_as_velocity, Scene(jitter_m=0.05), shipped_model=True),
     "stale_timeout_s": Row(0.8, forgotten_sooner, Scene(vanish_after_s=0.0)),
     "max_latency_s": Row(0.5, late_stamps_dropped, Scene(lag_s=1.0)),
     "track_namespaces": Row(["people"], other_namespace_ignored, Scene(other_namespace=True)),
