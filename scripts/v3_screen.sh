@@ -26,6 +26,12 @@ declare -A ARMS=(
   [N_edge16_dec32]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.edge_gru_hidden=16 --set model.bigru_hidden=32"
   # N with the node GRU and the decoder MLP at 32 as well (every width halved but the embeddings)
   [P_all32_edge16]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.gru_hidden=32 --set model.edge_gru_hidden=16 --set model.bigru_hidden=32 --set model.mlp_hidden=32"
+  # the v3 network (L) trained on smoothed histories (model.smooth_history: core/smoothing.py in training and at run
+  # time), and with 5 cm jitter augmentation before the smoothing (a tracker's noise, smoothed as the node does)
+  # L again (its checkpoints are needed to score it with smoothing applied at run time only: Q_L_rerun_rtsmooth)
+  [Q_L_rerun]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0"
+  [R_smooth]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.smooth_history=true"
+  [S_smooth_jitter]="--set model.agent_frame=true --set model.edge_radius_min_pedestrians=0 --set model.smooth_history=true --set train.augment_jitter=0.05"
 )
 # Every arm starts from the v2 network (config/train.yaml is the v3 recipe now) and changes what it names.
 V2="--set model.agent_frame=false --set model.edge_radius_min_pedestrians=24"

@@ -131,7 +131,9 @@ def write_table(path: Path, results: dict, base: dict) -> None:
     lines += ["", "Baselines on the same windows:", "",
               "| baseline | p minADE_3/minFDE_3 | p ADE_1/FDE_1 | p+jitter minADE_3/minFDE_3 | p+jitter ADE_1/FDE_1 |",
               "|---|---|---|---|---|"]
-    for name in ("cvm", "cvm3", "lscv", "lscv3"):
+    for name in ("cvm", "cvm3", "lscv", "lscv3", "cvm_smooth", "cvm3_smooth"):
+        if name not in bp:
+            continue
         p, j = bp[name], bj[name]
         lines.append(f"| {name} | {p['ade']:.3f}/{p['fde']:.3f} | {p['ade1']:.3f}/{p['fde1']:.3f} | {j['ade']:.3f}/{j['fde']:.3f} | "
                      f"{j['ade1']:.3f}/{j['fde1']:.3f} |")

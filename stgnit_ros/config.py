@@ -113,7 +113,9 @@ class ModelConfig:
     #: Our option, smoothed histories (:mod:`core.smoothing`): each track's observed positions replaced by their
     #: constant-velocity Kalman / RTS estimates, with the track's own jitter (from the anti-correlation of its
     #: second differences, less ``smooth_deadband``) as measurement noise, before both passes and the stop layer, so
-    #: that tracker jitter is not read as velocity. A track without jitter is unchanged (to 1 mm).
+    #: that tracker jitter is not read as velocity. A track without jitter is unchanged (to 1 mm). Set in a recipe's
+    #: model section, training sees the smoothed histories too (``data/samples.py``); in its ``run_time`` section only
+    #: the shipped checkpoint smooths (``learn/recipe.py``).
     smooth_history: bool = False
     #: The smoother's random acceleration, metres per step^2 (larger: follows the measurements more closely).
     smooth_accel: float = 0.03

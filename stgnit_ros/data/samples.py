@@ -29,6 +29,7 @@ from stgnit_ros.core.graph import GraphBatch, SceneGraph, collate
 from stgnit_ros.core.history import observed_mask, prediction_condition
 from stgnit_ros.core.obstacles import ObstacleNodes
 from stgnit_ros.core.predictor import prepare_scene
+from stgnit_ros.core.smoothing import smooth_history
 from stgnit_ros.data.eth_ucy import Window
 
 
@@ -59,8 +60,12 @@ class TrainingSamples:
         gap_prob: float = 0.0,
         seed: int = 0,
         jitter: float = 0.0,
+        smoothing: tuple[float, float] | None = None,
     ) -> None:
+        """``smoothing``: ``(accel, deadband)`` of :func:`core.smoothing.smooth_history`, applied to each history after
+        the gaps and jitter (as the predictor does with ``ModelConfig.smooth_history``); None: histories as they are."""
         self.windows = windows
+        self.smoothing = smoothing
         self.ordering = ordering
         self.obstacle_cache = ObstacleCache(obstacles)
         self.gap_prob = gap_prob
@@ -102,6 +107,8 @@ class TrainingSamples:
         hist, predict = self._with_gaps(w, rng)
         if self.jitter > 0:
             hist = hist + rng.normal(0.0, self.jitter, hist.shape)  # NaN gaps stay NaN
+        if self.smoothing is not None:
+            hist = smooth_history(hist, *self.smoothing)
         keep = observed_mask(hist).any(axis=0)
         hist, predict, future = hist[:, keep], predict[keep], w.future[:, keep]
         scene, _ = prepare_scene(hist, predict, self.ordering, None, future)

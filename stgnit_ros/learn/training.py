@@ -174,9 +174,10 @@ def train(
     else:
         train_w = training_windows(training_recordings(dataset, data_root, test_scene, "train", cache_dir), tcfg.mode, stride, sensor)
         val_w = training_windows(training_recordings(dataset, data_root, test_scene, "val", cache_dir), tcfg.mode, stride, sensor)
+    smoothing = (cfg.model.smooth_accel, cfg.model.smooth_deadband) if cfg.model.smooth_history else None
     train_set = TrainingSamples(train_w, cfg.ordering, cfg.obstacles, gap_prob=tcfg.augment_gap_prob, seed=tcfg.seed,
-                                 jitter=tcfg.augment_jitter)
-    val_set = TrainingSamples(val_w, cfg.ordering, cfg.obstacles)
+                                 jitter=tcfg.augment_jitter, smoothing=smoothing)
+    val_set = TrainingSamples(val_w, cfg.ordering, cfg.obstacles, smoothing=smoothing)
     model = STGNIT(cfg.model).to(tcfg.device)
     net = DDP(model, find_unused_parameters=True) if par.world > 1 else model
     opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr)

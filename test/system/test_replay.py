@@ -21,6 +21,7 @@ from stgnit_ros.bags.write import write_bag, write_messages
 from stgnit_ros.config import ObstacleConfig
 from stgnit_ros.core.metrics import min_ade_fde
 from stgnit_ros.core.obstacles import ObstacleNodes, OccupancyMap
+from stgnit_ros.core.overrides import effective_config
 from stgnit_ros.core.predictor import TwoPassPredictor
 from stgnit_ros.core.service import ServiceConfig
 from stgnit_ros.ros.messages import clock_message, stamp_to_ns, track_markers_message
@@ -118,8 +119,8 @@ def independent_history(steps: list[TrackStep], t0_end: int) -> tuple[np.ndarray
 def check_replay_equals_core(bag_path: Path, checkpoint: Path, out: Path, max_ticks: int = 40, edge_radius: float | None = None) -> int:
     """Replay ``bag_path``; every published path equals the core predictor on independently built histories.
 
-    ``edge_radius``: the node's parameter (None = its default); the core predictor gets the node's radii
-    (the node's parameters override the checkpoint's, 0 = fully connected).
+    ``edge_radius``: the node's parameter (None = its default); the core predictor gets the node's settings over the
+    checkpoint's (``core/overrides.py``: the radii, 0 = fully connected, and ``smooth_history``).
     """
     config = ServiceConfig(model_path=str(checkpoint))
     if edge_radius is not None:
@@ -129,7 +130,7 @@ def check_replay_equals_core(bag_path: Path, checkpoint: Path, out: Path, max_ti
     steps = track_steps(bag)
     grid = bag_grid(bag)
     predictor = TwoPassPredictor.load(checkpoint)
-    predictor.config = replace(predictor.config, model=replace(predictor.config.model, **config.graph_limits()))
+    predictor.config = effective_config(config, predictor.config)  # the node's parameters over the checkpoint's
     assert predictor.config.obstacles == ObstacleConfig() and predictor.config.ordering.enabled  # = the node's defaults
     frame = next(m.message.markers[0].header.frame_id for m in bag.on(TRACKS_TOPIC) if m.message.markers)
     nodes = ObstacleNodes(grid, predictor.config.obstacles) if grid is not None and grid.frame_id == frame else None

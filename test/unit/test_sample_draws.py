@@ -40,3 +40,19 @@ def test_draws_do_not_depend_on_the_order_or_the_process() -> None:
     one.set_epoch(1)
     again = histories(one, list(range(6)))
     assert not any(np.array_equal(again[i], whole[i], equal_nan=True) for i in range(6))  # a new epoch, new draws
+
+
+def test_smoothing_acts_after_the_gaps_and_jitter() -> None:
+    """With ``smoothing`` (a model trained with ``smooth_history``), each training history is the smoothed one of the
+    same gapped and jittered draw, as the predictor smooths at run time: catches training and inference seeing
+    different inputs."""
+    from stgnit_ros.core.smoothing import smooth_history
+
+    ws = windows()
+    raw = TrainingSamples(ws, OrderingConfig(), ObstacleConfig(), gap_prob=0.3, seed=3, jitter=0.05)
+    smoothed = TrainingSamples(ws, OrderingConfig(), ObstacleConfig(), gap_prob=0.3, seed=3, jitter=0.05,
+                               smoothing=(0.03, 0.0))
+    for i in range(6):
+        want = smooth_history(raw.inputs(i)[1], 0.03, 0.0)
+        np.testing.assert_allclose(smoothed.inputs(i)[1], want, atol=1e-12, equal_nan=True)
+    assert any(np.nanmax(np.abs(smoothed.inputs(i)[1] - raw.inputs(i)[1])) > 1e-3 for i in range(6))
