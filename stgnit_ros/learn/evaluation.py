@@ -70,6 +70,8 @@ def baseline_paths(w: Window, angle: float, model: ModelConfig | None = None) ->
     return {"cvm": cvm(w.history), "cvm3": fan, "cvm3_stop": stopped_paths(fan, w.history, w.grid),
             "lscv": lscv(w.history), "lscv3": lscv_fan(w.history, angle),
             "cvm_smooth": cvm(smooth), "cvm3_smooth": cvm_fan(smooth, angle)}
+
+
 @dataclass
 class SceneTally:
     """Per (model, condition) error tallies and obstacle shares of one scene."""
