@@ -29,7 +29,13 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from stgnit_ros.config import StgnitConfig  # noqa: E402
-from stgnit_ros.learn.recipe import find_recipe, history_mismatches, shipped_config, stage_settings  # noqa: E402
+from stgnit_ros.learn.recipe import (  # noqa: E402
+    find_recipe,
+    history_mismatches,
+    set_shipped_config,
+    shipped_config,
+    stage_settings,
+)
 from stgnit_ros.weights import weights_dir  # noqa: E402
 
 DIGESTS = REPO / "test" / "data" / "shipped_weights_sha256.json"
@@ -87,9 +93,7 @@ def main() -> int:
             continue
         old_sha, old_size = file_sha256(path), path.stat().st_size
         ckpt["meta"]["recipe"] = stored
-        if recipe["run_time"]:  # the run-time settings written in, the trained ones kept
-            ckpt["meta"].setdefault("trained_config", ckpt["config"])
-        ckpt["config"] = shipped
+        set_shipped_config(ckpt, recipe)  # the run-time settings written in, the trained ones kept
         torch.save(ckpt, path)
         again = torch.load(path, map_location="cpu", weights_only=False)
         if weights_sha256(again["state_dict"]) != digests[path.name] or again["meta"]["recipe"] != stored:

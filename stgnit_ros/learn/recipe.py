@@ -148,16 +148,23 @@ def shipped_config(recipe: dict[str, Any]) -> StgnitConfig:
     return StgnitConfig.from_dict({s: {**recipe[s], **run_time.get(s, {})} for s in RUN_TIME_SECTIONS})
 
 
+def set_shipped_config(ckpt: dict[str, Any], recipe: dict[str, Any]) -> None:
+    """Give the loaded checkpoint ``ckpt`` the settings :func:`shipped_config` of ``recipe`` (weights untouched); with
+    run-time settings, the ones it was trained with stay in ``meta["trained_config"]`` (kept from the first time)."""
+    if recipe.get("run_time"):
+        ckpt["meta"].setdefault("trained_config", copy.deepcopy(ckpt["config"]))
+    ckpt["config"] = shipped_config(recipe).to_dict()
+
+
 def apply_run_time(checkpoint: Path, recipe: dict[str, Any]) -> None:
-    """Write ``recipe``'s ``run_time`` settings into ``checkpoint``'s config (weights untouched); the settings it was
-    trained with stay in ``meta["trained_config"]``. Nothing to do without run-time settings."""
+    """Write ``recipe``'s ``run_time`` settings into the file ``checkpoint`` (:func:`set_shipped_config`); nothing to
+    do without run-time settings."""
     import torch
 
     if not recipe.get("run_time"):
         return
     ckpt = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    ckpt["meta"].setdefault("trained_config", copy.deepcopy(ckpt["config"]))
-    ckpt["config"] = shipped_config(recipe).to_dict()
+    set_shipped_config(ckpt, recipe)
     torch.save(ckpt, checkpoint)
 
 
